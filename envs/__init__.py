@@ -1,0 +1,1 @@
+"""The arena: map, simulation core, perception and the PettingZoo env."""

@@ -1,0 +1,320 @@
+"""The one place that names every action head, every head value and every
+observation slot of the arena (the paper's table 1, sizes exact).
+
+Everything else (the simulation core, the policy, the behaviour trees, the
+tests) reads sizes and offsets from here; nothing copies a number.
+
+Layout, chosen so that PettingZoo's own tests and TorchRL's
+``PettingZooWrapper`` + ``check_env_specs`` both pass:
+
+* the action is one ``MultiDiscrete`` vector with the nine heads in
+  ``HEAD_NAMES`` order (a ``Dict`` action space breaks the TorchRL wrapper);
+* the legal values of every head are one flat 0/1 vector under the
+  observation key ``head_masks``: head ``h`` owns
+  ``head_masks[HEAD_OFFSETS[h]:HEAD_OFFSETS[h] + HEAD_SIZES[h]]`` (a ragged
+  tuple under ``action_mask`` breaks the wrapper too).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+
+# --------------------------------------------------------------------------
+# Action heads
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Head:
+    name: str
+    values: tuple[str, ...]
+    meaning: str
+
+    @property
+    def size(self) -> int:
+        return len(self.values)
+
+
+# Barrel yaw change per decision step, degrees (positive turns left, i.e.
+# counter-clockwise seen from above). Fine steps near 0 for aiming, coarse
+# ones for turning round.
+GUN_YAW_DELTAS_DEG = (-45.0, -20.0, -10.0, -5.0, -2.0, -0.5, 0.0, 0.5, 2.0, 5.0, 10.0, 20.0, 45.0)
+# Barrel pitch change per decision step, degrees (positive looks up). More
+# range downwards because recoil kicks the barrel up.
+GUN_PITCH_DELTAS_DEG = (-6.0, -3.0, -1.0, -0.25, 0.0, 0.25, 1.0, 3.0)
+# Motion directions relative to the view direction, degrees (0 = forward,
+# 90 = left); value 16 is "no motion".
+MOTION_ANGLES_DEG = tuple(22.5 * i for i in range(16))
+
+HEADS: tuple[Head, ...] = (
+    Head("fire", ("hold", "fire"), "pull the trigger this step"),
+    Head(
+        "gun_yaw",
+        tuple(f"yaw_{d:+g}" for d in GUN_YAW_DELTAS_DEG),
+        "barrel yaw change, GUN_YAW_DELTAS_DEG; the body faces the barrel",
+    ),
+    Head(
+        "gun_pitch",
+        tuple(f"pitch_{d:+g}" for d in GUN_PITCH_DELTAS_DEG),
+        "barrel pitch change, GUN_PITCH_DELTAS_DEG, clipped to the pitch limit",
+    ),
+    Head(
+        "move_type",
+        ("still", "walk", "run", "sprint"),
+        "speed of the chosen motion; sprint needs standing and is downgraded to run while firing",
+    ),
+    Head(
+        "path_type",
+        ("atomic", "navmesh_target", "navmesh_keep", "navmesh_cover"),
+        "atomic: move along `motion`; navmesh_target: path to the opponent's last known "
+        "position; navmesh_keep: go on along the previous path; navmesh_cover: path to "
+        "the nearest cover from the threat. Without a navmesh every value moves atomically.",
+    ),
+    Head(
+        "motion",
+        tuple(f"dir_{a:g}" for a in MOTION_ANGLES_DEG) + ("none",),
+        "atomic move direction relative to the view, MOTION_ANGLES_DEG, or none",
+    ),
+    Head("posture", ("stand", "crouch", "prone", "jump"), "body posture; jump is a hop from standing"),
+    Head("lean", ("none", "left", "right"), "lean the upper body sideways round a corner"),
+    Head("special", ("none", "ads", "reload"), "aim down sights this step, or start a reload"),
+)
+
+HEAD_NAMES: tuple[str, ...] = tuple(h.name for h in HEADS)
+HEAD_SIZES: tuple[int, ...] = tuple(h.size for h in HEADS)
+HEAD_OFFSETS: tuple[int, ...] = tuple(int(x) for x in np.cumsum((0,) + HEAD_SIZES[:-1]))
+HEAD_INDEX: dict[str, int] = {name: i for i, name in enumerate(HEAD_NAMES)}
+NUM_HEADS = len(HEADS)
+MASK_SIZE = sum(HEAD_SIZES)
+assert HEAD_SIZES == (2, 13, 8, 4, 4, 17, 4, 3, 3), "the paper's table 1"
+
+
+def value_index(head: str, value: str) -> int:
+    """Index of a named value within its head, e.g. ``value_index("posture", "prone")``."""
+    return HEADS[HEAD_INDEX[head]].values.index(value)
+
+
+# Head indices and the values the core branches on, as plain ints so that
+# numba-compiled code can use them as constants.
+H_FIRE, H_GUN_YAW, H_GUN_PITCH, H_MOVE_TYPE, H_PATH_TYPE, H_MOTION, H_POSTURE, H_LEAN, H_SPECIAL = range(9)
+MOVE_STILL, MOVE_WALK, MOVE_RUN, MOVE_SPRINT = range(4)
+PATH_ATOMIC, PATH_NAVMESH_TARGET, PATH_NAVMESH_KEEP, PATH_NAVMESH_COVER = range(4)
+MOTION_NONE = 16
+POSTURE_STAND, POSTURE_CROUCH, POSTURE_PRONE, POSTURE_JUMP = range(4)
+LEAN_NONE, LEAN_LEFT, LEAN_RIGHT = range(3)
+SPECIAL_NONE, SPECIAL_ADS, SPECIAL_RELOAD = range(3)
+# A "do nothing" action: hold fire, keep the barrel, stand still.
+NOOP_ACTION = np.array(
+    [0, GUN_YAW_DELTAS_DEG.index(0.0), GUN_PITCH_DELTAS_DEG.index(0.0), MOVE_STILL, PATH_ATOMIC, MOTION_NONE,
+     POSTURE_STAND, LEAN_NONE, SPECIAL_NONE],
+    dtype=np.int64,
+)
+
+
+# --------------------------------------------------------------------------
+# Observation slots
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Slot:
+    name: str
+    size: int
+    meaning: str
+
+
+class SlotTable:
+    """A named, documented layout of one observation vector."""
+
+    def __init__(self, part: str, size: int, slots: list[Slot]):
+        self.part = part
+        self.size = size
+        self.slots = tuple(slots)
+        offsets, at = {}, 0
+        for s in self.slots:
+            if s.name in offsets:
+                raise ValueError(f"{part}: slot {s.name!r} declared twice")
+            offsets[s.name] = at
+            at += s.size
+        if at != size:
+            raise ValueError(f"{part}: slots add up to {at}, the paper's table says {size}")
+        self._offsets = offsets
+
+    def offset(self, name: str) -> int:
+        return self._offsets[name]
+
+    def slice(self, name: str) -> slice:
+        at = self._offsets[name]
+        return slice(at, at + self.slot(name).size)
+
+    def slot(self, name: str) -> Slot:
+        return self.slots[list(self._offsets).index(name)]
+
+    def names(self) -> list[str]:
+        return list(self._offsets)
+
+    def markdown(self) -> str:
+        rows = [f"| {self.part}[{self.offset(s.name)}:{self.offset(s.name) + s.size}] | {s.name} | {s.meaning} |"
+                for s in self.slots]
+        return "| slots | name | meaning |\n| --- | --- | --- |\n" + "\n".join(rows)
+
+
+# Every value is scaled into [-1, 1] (the core clips after scaling). "local"
+# means in the agent's own frame: forward along the view yaw, left, up.
+# Distances are divided by the scale named in the meaning.
+BASIC = SlotTable("basic", 124, [
+    Slot("position", 3, "x, y scaled to [-1, 1] over the map; z / 50 m"),
+    Slot("view", 3, "sin yaw, cos yaw, pitch / pitch limit"),
+    Slot("velocity_world", 3, "velocity x, y, z / sprint speed"),
+    Slot("velocity_local", 2, "velocity forward, left / sprint speed"),
+    Slot("health", 1, "health / max health"),
+    Slot("ammo", 4, "magazine / size, reserve / max reserve, reloading, reload progress"),
+    Slot("posture", 4, "one-hot: standing, crouching, prone, airborne"),
+    Slot("lean", 3, "one-hot: none, left, right"),
+    Slot("ads", 1, "aiming down sights"),
+    Slot("sprinting", 1, "sprinting this step"),
+    Slot("recoil", 2, "barrel kick yaw, pitch / 10 degrees"),
+    Slot("spread", 1, "current spread half-angle / 10 degrees"),
+    Slot("navmesh", 6, "path running, time left / limit, distance to next corner / 50 m, "
+                       "next corner direction sin, cos (local), path length left / 500 m"),
+    Slot("time_left", 1, "episode time left / timeout"),
+    Slot("region", 8, "one-hot spawn region of this match"),
+    Slot("region_position", 2, "position inside the spawn region, x, y in [-1, 1]"),
+    Slot("bounds", 4, "distance to the west, east, south, north map edge / 50 m (capped)"),
+    Slot("previous_action", MASK_SIZE, "one-hot of last step's value of every head, HEAD_OFFSETS order"),
+    Slot("ground_slope", 2, "terrain gradient dz/dx, dz/dy under the agent"),
+    Slot("episode_stats", 3, "shots fired / 100, hits dealt / 20, damage taken / max health"),
+    Slot("in_combat", 1, "either side sees the other"),
+    Slot("under_fire", 1, "an enemy bullet hit or passed within 3 m in the last second"),
+    Slot("since_hit_taken", 1, "seconds since last damage taken / 10 (1 if none)"),
+    Slot("since_own_shot", 1, "seconds since own last shot / 10 (1 if none)"),
+    Slot("airborne_time", 1, "seconds in the air of the current jump / jump duration"),
+    Slot("eye_height", 1, "eye height above the ground / 2 m"),
+    Slot("blocked", 1, "the last move was stopped by an obstacle or the bounds"),
+    Slot("displacement", 2, "actual move of the last step, forward, left / 1 m"),
+    Slot("damage_taken_step", 1, "damage taken this step / max health"),
+    Slot("damage_dealt_step", 1, "damage dealt this step / max health"),
+    Slot("shots_step", 1, "rounds fired this step / 3"),
+])
+
+OPPONENT = SlotTable("opponent", 99, [
+    Slot("visible", 1, "the opponent is in view and in line of sight"),
+    Slot("in_fov", 1, "the opponent is inside the view cone (seen or not)"),
+    Slot("part_visible", 3, "line of sight to head, torso, legs (only while in view)"),
+    Slot("part_aim_error", 6, "yaw, pitch error from the barrel to head, torso, legs / 10 degrees (when visible)"),
+    Slot("part_distance", 3, "distance to head, torso, legs / 300 m (when visible)"),
+    Slot("relative_local", 3, "opponent position forward, left, up / 100 m (when visible)"),
+    Slot("relative_world", 2, "opponent position dx, dy / 100 m (when visible)"),
+    Slot("distance", 1, "distance / 300 m (when visible)"),
+    Slot("bearing", 2, "sin, cos of the opponent's direction in the local frame (when visible)"),
+    Slot("elevation", 1, "elevation angle to the opponent / 90 degrees (when visible)"),
+    Slot("velocity_local", 3, "opponent velocity forward, left, up / sprint speed (when visible)"),
+    Slot("speed", 1, "opponent speed / sprint speed (when visible)"),
+    Slot("posture", 4, "one-hot standing, crouching, prone, airborne (when visible)"),
+    Slot("lean", 3, "one-hot none, left, right (when visible)"),
+    Slot("ads", 1, "opponent aims down sights (when visible)"),
+    Slot("reloading", 1, "opponent is reloading (when visible)"),
+    Slot("facing", 2, "sin, cos of the angle between the opponent's view and the line to us (when visible)"),
+    Slot("aiming_at_us", 1, "cosine-like score of how closely the opponent's barrel points at us (when visible)"),
+    Slot("firing", 1, "the opponent fired this step (seen or heard)"),
+    Slot("health_estimate", 1, "max health minus the damage we dealt, / max health"),
+    Slot("seen_ever", 1, "the opponent has been seen this episode"),
+    Slot("last_seen_local", 3, "last seen position forward, left, up / 100 m"),
+    Slot("last_seen_world", 2, "last seen position x, y scaled over the map"),
+    Slot("last_seen_age", 1, "seconds since last seen / 30 (1 if never)"),
+    Slot("last_seen_distance", 1, "distance to the last seen position / 300 m"),
+    Slot("last_seen_bearing", 2, "sin, cos of the last seen position's direction (local)"),
+    Slot("heard_now", 1, "gunfire heard this step"),
+    Slot("heard_local", 3, "last heard gunfire position forward, left, up / 100 m"),
+    Slot("heard_world", 2, "last heard position x, y scaled over the map"),
+    Slot("heard_age", 1, "seconds since gunfire was last heard / 30 (1 if never)"),
+    Slot("heard_distance", 1, "distance to the last heard position / 300 m"),
+    Slot("heard_bearing", 2, "sin, cos of the last heard position's direction (local)"),
+    Slot("incoming_bearing", 2, "sin, cos of the direction the last enemy bullet came from (local)"),
+    Slot("incoming_age", 1, "seconds since an enemy bullet last hit or passed near / 10 (1 if never)"),
+    Slot("known_local", 3, "last known position (seen or heard, newer wins) forward, left, up / 100 m"),
+    Slot("known_age", 1, "seconds since the opponent's position was last known / 30 (1 if never)"),
+    Slot("known_in_sight", 1, "the last known position is in line of sight from here"),
+    Slot("track", 24, "the last 8 sightings (one per second), each forward, left / 100 m and age / 30"),
+    Slot("distance_change", 1, "change of distance to the opponent this step / 5 m (when visible)"),
+    Slot("combat_time", 1, "seconds since the fight started / 60 (0 before)"),
+    Slot("heard_count", 1, "rounds heard in the last 3 seconds / 10"),
+    Slot("same_region", 1, "the last known position lies in our spawn region"),
+    Slot("exposure", 1, "fraction of our body parts the opponent can see"),
+    Slot("moving", 1, "the opponent moved faster than 0.5 m/s (when visible)"),
+])
+
+# Local maps: LOCAL_GRID x LOCAL_GRID cells of LOCAL_CELL metres, centred on
+# the agent, rows along its forward axis, columns along its left axis.
+LOCAL_GRID = 11
+LOCAL_CELL = 2.0
+COVER_SECTORS = 8
+# Obstacle kinds, in map-file order; 0 is open ground.
+OBSTACLE_KINDS = ("building", "wall", "low_wall", "fence", "crate", "rock", "tree")
+
+ENV = SlotTable("env", 301, [
+    Slot("obstacle_height", LOCAL_GRID * LOCAL_GRID,
+         f"local {LOCAL_GRID}x{LOCAL_GRID} grid of {LOCAL_CELL:g} m cells: tallest obstacle above ground / 10 m"),
+    Slot("ground_height", LOCAL_GRID * LOCAL_GRID,
+         "same grid: ground height relative to the agent's feet / 5 m"),
+    Slot("cover_by_sector", 2 * COVER_SECTORS,
+         "8 sectors of 45 degrees (local, from forward, counter-clockwise): distance to the nearest "
+         "obstacle / 50 m and its height / 5 m"),
+    Slot("nearest_cover", 4, "nearest obstacle cell forward, left / 50 m, distance / 50 m, height / 5 m"),
+    Slot("nearest_cover_kind", len(OBSTACLE_KINDS), "one-hot kind of the nearest obstacle"),
+    Slot("cover_from_threat", 4, "nearest point that hides us from the last known threat: forward, left / 50 m, "
+                                 "distance / 50 m, found"),
+    Slot("bounds_local", 4, "distance to the map edge ahead, left, behind, right / 100 m (capped)"),
+    Slot("to_map_centre", 2, "direction to the map centre, sin, cos (local)"),
+    Slot("region_bounds", 4, "distance to the spawn region's west, east, south, north edge / 100 m (capped)"),
+    Slot("terrain", 2, "mean and spread of the local ground heights / 5 m"),
+    Slot("ground_ahead", 3, "ground height 5, 10 and 20 m ahead relative to the feet / 5 m"),
+    Slot("lidar_kinds", len(OBSTACLE_KINDS), "fraction of lidar rays that hit each obstacle kind"),
+    Slot("open_fraction", 1, "fraction of lidar rays that hit nothing within range"),
+    Slot("clearance", 1, "distance to the nearest obstacle / 10 m"),
+    Slot("in_open", 1, "no obstacle within 10 m"),
+    Slot("ahead_distance", 1, "distance to the first obstacle straight ahead / 50 m"),
+    Slot("tallest_near", 1, "tallest obstacle within the local grid / 10 m"),
+    Slot("occupied_fraction", 1, "fraction of the local grid holding obstacles"),
+])
+
+DEPTH_SHAPE = (40, 80)  # rows (top to bottom), columns (left to right)
+LIDAR_RAYS = 144
+LIDAR_CHANNELS = ("distance", "hit_kind", "hit_height")
+LIDAR_SHAPE = (LIDAR_RAYS, len(LIDAR_CHANNELS))
+# Lidar ray i points at local angle 360 * i / LIDAR_RAYS degrees (0 = forward,
+# counter-clockwise). Channels: distance / range (1 = nothing hit);
+# hit kind / len(OBSTACLE_KINDS) + 1 (0 nothing, last value the opponent);
+# height of what was hit above the ground / 10 m.
+
+OBSERVATION_KEYS = ("basic", "opponent", "env", "depth", "lidar", "head_masks")
+
+
+@functools.cache
+def observation_space() -> spaces.Dict:
+    """The observation space of every agent (the same object on each call)."""
+    return spaces.Dict({
+        "basic": spaces.Box(-1.0, 1.0, (BASIC.size,), np.float32),
+        "opponent": spaces.Box(-1.0, 1.0, (OPPONENT.size,), np.float32),
+        "env": spaces.Box(-1.0, 1.0, (ENV.size,), np.float32),
+        "depth": spaces.Box(0.0, 1.0, DEPTH_SHAPE, np.float32),
+        "lidar": spaces.Box(0.0, 1.0, LIDAR_SHAPE, np.float32),
+        "head_masks": spaces.MultiBinary(MASK_SIZE),
+    })
+
+
+@functools.cache
+def action_space() -> spaces.MultiDiscrete:
+    """The action space of every agent: the nine heads in HEAD_NAMES order."""
+    return spaces.MultiDiscrete(np.array(HEAD_SIZES, dtype=np.int64))
+
+
+def split_masks(head_masks: np.ndarray) -> dict[str, np.ndarray]:
+    """The flat mask vector as one boolean array per head name."""
+    return {h.name: np.asarray(head_masks[..., o:o + h.size], dtype=bool)
+            for h, o in zip(HEADS, HEAD_OFFSETS)}
