@@ -243,9 +243,9 @@ OPPONENT = SlotTable("opponent", 99, [
     Slot("track", 24, "the last 8 sightings (one per second), each forward, left / 100 m and age / 30"),
     Slot("distance_change", 1, "change of distance to the opponent this step / 5 m (when visible)"),
     Slot("combat_time", 1, "seconds since the fight started / 60 (0 before)"),
-    Slot("heard_count", 1, "rounds heard in the last 3 seconds / 10"),
+    Slot("heard_count", 1, "rounds heard recently (a count decaying with a 3 s time constant) / 10"),
     Slot("same_region", 1, "the last known position lies in our spawn region"),
-    Slot("exposure", 1, "fraction of our body parts the opponent can see"),
+    Slot("target_in_crosshair", 1, "the barrel (with recoil) points at a visible body part"),
     Slot("moving", 1, "the opponent moved faster than 0.5 m/s (when visible)"),
 ])
 
@@ -288,9 +288,10 @@ LIDAR_RAYS = 144
 LIDAR_CHANNELS = ("distance", "hit_kind", "hit_height")
 LIDAR_SHAPE = (LIDAR_RAYS, len(LIDAR_CHANNELS))
 # Lidar ray i points at local angle 360 * i / LIDAR_RAYS degrees (0 = forward,
-# counter-clockwise). Channels: distance / range (1 = nothing hit);
-# hit kind / len(OBSTACLE_KINDS) + 1 (0 nothing, last value the opponent);
-# height of what was hit above the ground / 10 m.
+# counter-clockwise), cast level 0.5 m above the feet. Channels: distance /
+# range (1 = nothing hit); hit kind: (index in OBSTACLE_KINDS + 1) /
+# (len(OBSTACLE_KINDS) + 1), 1 for the opponent, 0 for nothing or bare ground;
+# height of the obstacle hit above the ground / 10 m.
 
 OBSERVATION_KEYS = ("basic", "opponent", "env", "depth", "lidar", "head_masks")
 

@@ -1,0 +1,97 @@
+"""Full-observation agent-steps/s of the arena on one core, random legal actions.
+
+    python benchmarks/env_throughput.py [--steps N] [--map-size W H]
+
+Prints the figure for the simulation core alone (arrays in, arrays out) and
+for the PettingZoo ParallelEnv over it (dicts, copies, validation, infos),
+plus perception rays/s (depth pixels + lidar rays).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np
+from numba import njit
+
+from envs import spaces as sp
+from envs.parallel_env import parallel_env
+
+RAYS_PER_AGENT_STEP = sp.DEPTH_SHAPE[0] * sp.DEPTH_SHAPE[1] + sp.LIDAR_RAYS
+
+
+@njit(cache=True)
+def _pick_legal(masks, uniforms, offsets, sizes, out):
+    for a in range(masks.shape[0]):
+        for h in range(offsets.shape[0]):
+            legal = 0
+            for v in range(sizes[h]):
+                legal += masks[a, offsets[h] + v]
+            pick = int(uniforms[a, h] * legal)
+            for v in range(sizes[h]):
+                if masks[a, offsets[h] + v]:
+                    if pick == 0:
+                        out[a, h] = v
+                        break
+                    pick -= 1
+
+
+def random_legal_actions(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
+    """One uniformly random legal value per head for each row of masks (agents, MASK_SIZE)."""
+    out = np.zeros((masks.shape[0], sp.NUM_HEADS), dtype=np.int64)
+    _pick_legal(masks, rng.random((masks.shape[0], sp.NUM_HEADS)), _OFFSETS, _SIZES, out)
+    return out
+
+
+_OFFSETS = np.array(sp.HEAD_OFFSETS, dtype=np.int64)
+_SIZES = np.array(sp.HEAD_SIZES, dtype=np.int64)
+
+
+def bench_core(env, steps: int, rng) -> float:
+    core = env.core
+    core.reset(rng, None)
+    n = 0
+    t0 = time.perf_counter()
+    while n < steps:
+        core.step(random_legal_actions(rng, core.masks))
+        n += 1
+        if core.terminated or core.truncated:
+            core.reset(rng, None)
+    return 2 * n / (time.perf_counter() - t0)
+
+
+def bench_parallel_env(env, steps: int, rng) -> float:
+    obs, _ = env.reset(seed=1)
+    n = 0
+    t0 = time.perf_counter()
+    while n < steps:
+        masks = np.stack([obs[a]["head_masks"] for a in env.agents])
+        acts = random_legal_actions(rng, masks)
+        obs, *_ = env.step({a: acts[i] for i, a in enumerate(env.agents)})
+        n += 1
+        if not env.agents:
+            obs, _ = env.reset()
+    return 2 * n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=3000, help="env steps per measurement (2 agent-steps each)")
+    parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0))
+    args = parser.parse_args()
+    env = parallel_env(map_size=tuple(args.map_size), max_steps=600)
+    rng = np.random.default_rng(0)
+    bench_core(env, 50, rng)  # compile and warm up
+    core_rate = bench_core(env, args.steps, rng)
+    env_rate = bench_parallel_env(env, args.steps, rng)
+    print(f"map {args.map_size[0]:g} x {args.map_size[1]:g} m, {args.steps} steps, one core")
+    print(f"core:         {core_rate:10,.0f} agent-steps/s  ({core_rate * RAYS_PER_AGENT_STEP / 1e6:.1f} M rays/s)")
+    print(f"ParallelEnv:  {env_rate:10,.0f} agent-steps/s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Speed of the policy on CPU, one thread.
+
+Inference: one collector step (the actor in sequential mode, no grad) over a
+batch of agent observations. Training: ``ClipPPOLoss`` forward + backward
+(actor teacher-forced log-prob and entropy, value; the LSTM in recurrent mode)
+over a batch of sequences. Both count agent-steps per second.
+
+    python benchmarks/policy.py                 # the default size, about 10 s
+    python benchmarks/policy.py --model small --seconds 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from models.config import load_model_config  # noqa: E402
+from models.fake_data import fake_batch  # noqa: E402
+from models.policy import Policy, build_policy  # noqa: E402
+
+
+def _agents(policy: Policy) -> int:
+    return math.prod(policy.keys.group_shape)
+
+
+def _rate(step, samples: int, seconds: float) -> float:
+    step()  # warm-up
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        step()
+        done += 1
+    return done * samples / (time.perf_counter() - start)
+
+
+def inference_rate(policy: Policy, envs: int, seconds: float) -> float:
+    td = fake_batch(policy.keys, (envs,), policy.config.lstm_size)
+
+    def step():
+        with torch.no_grad():
+            policy.actor(td.select(*td.keys(True, True)))  # a fresh tensordict, as a collector step gives
+
+    return _rate(step, envs * _agents(policy), seconds)
+
+
+def training_rate(policy: Policy, sequences: int, steps: int, seconds: float) -> float:
+    keys = policy.keys
+    td = fake_batch(policy.keys, (sequences, steps), policy.config.lstm_size)
+    with torch.no_grad():
+        policy.actor(td)
+    advantage = torch.randn(*td.get(keys.agent(keys.log_prob)).shape, 1)
+    td.set(keys.agent("advantage"), advantage)
+    td.set(keys.agent("value_target"), advantage.clone())
+    loss = policy.ppo_loss(clip_epsilon=0.2, entropy_coeff=0.01)
+    params = list(policy.networks.parameters())
+
+    def step():
+        out = loss(td)
+        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        grads = torch.autograd.grad(total, params, allow_unused=True)
+        del grads
+
+    return _rate(step, sequences * steps * _agents(policy), seconds)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default="default", help="conf/model/<name>.yaml or a yaml path")
+    parser.add_argument("--seconds", type=float, default=4.0, help="time per measurement")
+    parser.add_argument("--envs", type=int, default=32, help="inference: envs per step (x2 agents)")
+    parser.add_argument("--sequences", type=int, default=16, help="training: sequences per batch (x2 agents)")
+    parser.add_argument("--steps", type=int, default=32, help="training: steps per sequence")
+    args = parser.parse_args()
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    policy = build_policy(load_model_config(args.model))
+    agents = _agents(policy)
+    n_params = sum(p.numel() for p in policy.networks.parameters())
+    print(f"model {args.model}: {n_params:,} parameters, 1 thread")
+    rate = inference_rate(policy, args.envs, args.seconds)
+    print(f"inference: {rate:,.0f} samples/s  (batch {args.envs * agents} = {args.envs} envs x {agents} agents, one step)")
+    rate = training_rate(policy, args.sequences, args.steps, args.seconds)
+    print(f"training:  {rate:,.0f} samples/s  (ClipPPOLoss forward+backward, {args.sequences} x {agents} "
+          f"sequences of {args.steps} steps)")
+
+
+if __name__ == "__main__":
+    main()

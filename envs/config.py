@@ -1,0 +1,196 @@
+"""Typed configuration of the arena.
+
+The same dataclasses are the hydra schema of the ``env`` config group and the
+keyword overrides of ``envs.parallel_env(**overrides)``: an unknown key or a
+value of the wrong type is an error that names it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+
+@dataclass
+class RewardWeights:
+    """Weight of every reward term; each weighted term is reported apart in ``info``."""
+
+    win: float = 20.0  # terminal, the opponent died
+    lose: float = -20.0  # terminal, we died
+    draw: float = -25.0  # terminal, timeout or both died at once: worse than a loss
+    navigation: float = 0.05  # per metre the distance to the opponent shrank this step
+    hit_dealt: float = 1.0  # combat: per bullet that hit the opponent
+    hit_taken: float = -1.0  # combat: per enemy bullet that hit us
+    blind_fire: float = -0.05  # combat: per round fired while the opponent is not visible
+    jitter: float = -0.02  # movement: a turn of 10 degrees or more reversing the last one
+    posture_spam: float = -0.05  # movement: a posture change within 1 s of the previous one
+    exposed_under_fire: float = -0.05  # movement: standing in the open (nothing within 10 m) under fire
+
+
+@dataclass
+class CombatantConfig:
+    """Body, movement and health of both combatants."""
+
+    max_health: float = 100.0
+    damage_head: float = 100.0
+    damage_torso: float = 34.0
+    damage_legs: float = 22.0
+    walk_speed: float = 1.6  # m/s
+    run_speed: float = 3.5
+    sprint_speed: float = 5.5
+    crouch_speed_factor: float = 0.5
+    prone_speed_factor: float = 0.25
+    ads_speed_factor: float = 0.6
+    jump_speed: float = 3.5  # m/s upwards at take-off
+    gravity: float = 9.81
+    pitch_limit_deg: float = 60.0
+
+
+@dataclass
+class RifleConfig:
+    """The one rifle both sides carry."""
+
+    magazine: int = 30
+    reserve: int = 90
+    rounds_per_minute: float = 600.0
+    reload_seconds: float = 2.5
+    range: float = 400.0  # metres; bullets are instant rays
+    spread_deg: float = 1.2  # hip-fire half-angle standing still
+    spread_per_speed_deg: float = 0.4  # added per m/s of own speed
+    spread_crouch_factor: float = 0.7
+    spread_prone_factor: float = 0.5
+    spread_ads_factor: float = 0.35
+    spread_airborne_deg: float = 4.0  # added while in the air
+    recoil_pitch_deg: float = 0.8  # barrel kick up per round
+    recoil_yaw_deg: float = 0.35  # barrel kick sideways per round, uniform in +-
+    recoil_recovery_per_s: float = 6.0  # kick decays as exp(-rate * t)
+    hearing_radius: float = 200.0  # gunfire heard within this distance
+    hearing_error: float = 0.05  # heard position off by up to this fraction of the distance
+
+
+@dataclass
+class ArenaConfig:
+    """Everything that defines a match in the arena."""
+
+    map_size: tuple[float, float] = (1000.0, 400.0)  # metres, x by y; the paper's map
+    map_seed: int = 0  # the generated map; same seed, same map
+    map_file: Optional[str] = None  # a saved map (docs/map_format.md); overrides map_size and map_seed
+    obstacle_density: float = 1.0  # multiplier of the default obstacle counts per area
+    max_steps: int = 3000  # decisions before a draw; 3000 at 10 Hz is 5 min, 24000 a 40-min match
+    decision_hz: float = 10.0
+    physics_substeps: int = 4  # kinematics, collision and fire are resolved at decision_hz * substeps
+    region: Optional[int] = None  # spawn region 0-7 of every reset; None draws one per reset
+    spawn_distance: tuple[float, float] = (30.0, 150.0)  # metres between the two spawn points
+    view_fov_deg: float = 90.0  # horizontal view cone for seeing the opponent and the depth image
+    depth_vfov_deg: float = 45.0
+    view_range: float = 300.0  # metres beyond which the opponent is not seen
+    depth_range: float = 100.0  # metres; the depth image saturates beyond
+    lidar_range: float = 40.0
+    render_mode: Optional[str] = None  # None or "rgb_array"
+    combatant: CombatantConfig = field(default_factory=CombatantConfig)
+    rifle: RifleConfig = field(default_factory=RifleConfig)
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.decision_hz
+
+    def validate(self) -> "ArenaConfig":
+        def need(ok: bool, key: str, expected: str):
+            if not ok:
+                raise ValueError(f"env config: {key}={getattr_path(self, key)!r}, expected {expected}")
+
+        w, h = self.map_size
+        need(len(self.map_size) == 2 and w > 0 and h > 0 and math.isfinite(w * h), "map_size",
+             "two positive sizes in metres (x, y)")
+        need(self.obstacle_density >= 0, "obstacle_density", ">= 0")
+        need(self.max_steps >= 1, "max_steps", ">= 1")
+        need(self.decision_hz > 0, "decision_hz", "> 0")
+        need(1 <= self.physics_substeps <= 64, "physics_substeps", "1..64")
+        need(self.region is None or 0 <= self.region < 8, "region", "None or a spawn region 0..7")
+        lo, hi = self.spawn_distance
+        need(0 < lo <= hi, "spawn_distance", "(min, max) metres with 0 < min <= max")
+        need(0 < self.view_fov_deg < 180, "view_fov_deg", "in (0, 180)")
+        need(0 < self.depth_vfov_deg < 180, "depth_vfov_deg", "in (0, 180)")
+        for key in ("view_range", "depth_range", "lidar_range"):
+            need(getattr(self, key) > 0, key, "> 0 metres")
+        need(self.render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'")
+        need(self.rifle.magazine >= 1, "rifle.magazine", ">= 1")
+        need(self.rifle.rounds_per_minute > 0, "rifle.rounds_per_minute", "> 0")
+        need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,
+             "rifle.rounds_per_minute", "at most one round per physics sub-step")
+        need(self.combatant.max_health > 0, "combatant.max_health", "> 0")
+        return self
+
+
+def getattr_path(obj: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _coerce(value: Any, annotation: Any, key: str) -> Any:
+    """The value as the annotated type, or a ValueError naming the key."""
+    text = str(annotation)
+    if value is None:
+        if "Optional" in text or "None" in text:
+            return None
+        raise ValueError(f"env config: {key} may not be None (expected {text})")
+    if "tuple" in text:
+        try:
+            items = tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"env config: {key}={value!r}, expected a pair of numbers") from None
+        if len(items) != 2:
+            raise ValueError(f"env config: {key}={value!r}, expected a pair of numbers")
+        return items
+    if "bool" in text:
+        if not isinstance(value, bool):
+            raise ValueError(f"env config: {key}={value!r}, expected true or false")
+        return value
+    if "int" in text:
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise ValueError(f"env config: {key}={value!r}, expected an integer")
+        return int(value)
+    if "float" in text:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"env config: {key}={value!r}, expected a number")
+        if not math.isfinite(value):
+            raise ValueError(f"env config: {key}={value!r}, expected a finite number")
+        return float(value)
+    if "str" in text:
+        if not isinstance(value, str):
+            raise ValueError(f"env config: {key}={value!r}, expected a string")
+        return value
+    return value
+
+
+def _apply(target: Any, overrides: dict[str, Any], prefix: str) -> None:
+    fields = {f.name: f for f in dataclasses.fields(target)}
+    for key, value in overrides.items():
+        name = f"{prefix}{key}"
+        if key not in fields:
+            raise ValueError(f"env config: unknown key {name!r}; known keys: {', '.join(sorted(fields))}")
+        current = getattr(target, key)
+        if dataclasses.is_dataclass(current):
+            if dataclasses.is_dataclass(value):
+                value = dataclasses.asdict(value)
+            if not isinstance(value, dict):
+                raise ValueError(f"env config: {name} expects a mapping of its keys, got {value!r}")
+            _apply(current, dict(value), f"{name}.")
+        else:
+            setattr(target, key, _coerce(value, fields[key].type, name))
+
+
+def make_config(config: ArenaConfig | dict | None = None, **overrides: Any) -> ArenaConfig:
+    """An ``ArenaConfig`` from a base (a config, a mapping such as hydra's, or
+    the defaults) with keyword overrides applied, validated."""
+    result = ArenaConfig()
+    if isinstance(config, ArenaConfig):
+        config = dataclasses.asdict(config)
+    if config:
+        _apply(result, dict(config), "")
+    _apply(result, overrides, "")
+    return result.validate()

@@ -1,0 +1,183 @@
+"""The PettingZoo ``ParallelEnv`` over ``ArenaCore``: names in, slices out."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from envs import spaces as sp
+from envs.arena_map import ArenaMap, generate_map, load_map
+from envs.config import ArenaConfig, make_config
+from envs.sim import NUM_AGENTS, REWARD_TERMS, S_HEALTH, S_MAG, PART_NAMES, ArenaCore
+
+AGENTS = ("player_0", "player_1")
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_map(width: float, height: float, seed: int, density: float) -> ArenaMap:
+    # Generating the full map takes a moment; vectorised and test envs share it.
+    return generate_map(width=width, height=height, seed=seed, obstacle_density=density)
+
+
+def build_map(config: ArenaConfig) -> ArenaMap:
+    if config.map_file:
+        return load_map(config.map_file)
+    w, h = config.map_size
+    return _cached_map(float(w), float(h), int(config.map_seed), float(config.obstacle_density))
+
+
+class ArenaParallelEnv(ParallelEnv):
+    """Two combatants, ``player_0`` and ``player_1``, on one map.
+
+    Actions: ``MultiDiscrete`` of the nine heads in ``envs.spaces.HEAD_NAMES``
+    order. Observations: a dict of ``envs.spaces.OBSERVATION_KEYS``; the legal
+    values of every head are ``head_masks``. ``reset(options={"region": k})``
+    spawns in region k (0-7).
+    """
+
+    metadata = {"name": "arena_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, config: ArenaConfig | None = None, arena_map: ArenaMap | None = None, **overrides: Any):
+        self.config = make_config(config, **overrides)
+        self.render_mode = self.config.render_mode
+        self.arena_map = arena_map if arena_map is not None else build_map(self.config)
+        self.core = ArenaCore(self.config, self.arena_map)
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        self._np_random = np.random.default_rng()
+        self._actions = np.zeros((NUM_AGENTS, sp.NUM_HEADS), dtype=np.int64)
+        self._sizes = np.array(sp.HEAD_SIZES, dtype=np.int64)
+
+    # PettingZoo asks these per agent; every agent has the same spaces.
+    def observation_space(self, agent: str):
+        return sp.observation_space()
+
+    def action_space(self, agent: str):
+        return sp.action_space()
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._np_random = np.random.default_rng(seed)
+        region = (options or {}).get("region", self.config.region)
+        if region is not None and not (isinstance(region, (int, np.integer)) and 0 <= region < 8):
+            raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
+        self.core.reset(self._np_random, None if region is None else int(region))
+        self.agents = list(self.possible_agents)
+        return self._observations(), {a: self._info(i) for i, a in enumerate(self.agents)}
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        self._validate(actions)
+        core = self.core
+        core.step(self._actions)
+        obs = self._observations()
+        rewards = core.rewards
+        done, trunc = core.terminated, core.truncated
+        names = self.agents
+        out = (
+            obs,
+            {a: float(rewards[i]) for i, a in enumerate(names)},
+            {a: done for a in names},
+            {a: trunc for a in names},
+            {a: self._info(i) for i, a in enumerate(names)},
+        )
+        if done or trunc:
+            self.agents = []
+        return out
+
+    def _validate(self, actions: dict[str, Any]) -> None:
+        """Copy the actions into the buffer, or raise ValueError and change nothing."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+            unknown = sorted(map(str, set(actions) - set(self.agents)))
+            if unknown:
+                raise ValueError(f"actions for unknown agent(s) {unknown}; live agents: {self.agents}")
+            missing = [a for a in self.agents if a not in actions]
+            raise ValueError(f"no action for agent(s) {missing}; every live agent acts each step")
+        try:
+            # fast path: integer arrays of the right shape, checked at once
+            staged = np.stack([np.asarray(actions[a]) for a in self.possible_agents])
+            fast = staged.dtype.kind in "iu" and staged.shape == self._actions.shape
+        except ValueError:
+            fast = False
+        if not (fast and ((staged >= 0) & (staged < self._sizes)).all()):
+            staged = np.stack([self._parse(a, actions[a]) for a in self.possible_agents])
+        self._actions[:] = staged
+
+    def _parse(self, agent: str, action: Any) -> np.ndarray:
+        arr = np.asarray(action)
+        if arr.shape != (sp.NUM_HEADS,):
+            raise ValueError(f"{agent}: action has shape {arr.shape}, expected ({sp.NUM_HEADS},): one value per "
+                             f"head in order {', '.join(sp.HEAD_NAMES)}")
+        if arr.dtype.kind not in "iuf" or arr.dtype == np.bool_:
+            raise ValueError(f"{agent}: action has dtype {arr.dtype}, expected integers")
+        if arr.dtype.kind == "f":
+            if not np.all(np.isfinite(arr)):
+                h = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise ValueError(f"{agent}: head {sp.HEAD_NAMES[h]!r} is {arr[h]}, expected an integer in "
+                                 f"[0, {sp.HEAD_SIZES[h] - 1}]")
+            if not np.all(arr == np.round(arr)):
+                h = int(np.flatnonzero(arr != np.round(arr))[0])
+                raise ValueError(f"{agent}: head {sp.HEAD_NAMES[h]!r} is {arr[h]}, expected an integer in "
+                                 f"[0, {sp.HEAD_SIZES[h] - 1}]")
+        ints = arr.astype(np.int64)
+        bad = (ints < 0) | (ints >= self._sizes)
+        if bad.any():
+            h = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{agent}: head {sp.HEAD_NAMES[h]!r} is {arr[h]}, expected an integer in "
+                             f"[0, {sp.HEAD_SIZES[h] - 1}] ({', '.join(sp.HEADS[h].values)})")
+        return ints
+
+    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
+        c = self.core
+        # Copies: a caller keeping an observation must not see it change on the next step.
+        return {agent: {"basic": c.basic[i].copy(), "opponent": c.opponent[i].copy(), "env": c.env[i].copy(),
+                        "depth": c.depth[i].copy(), "lidar": c.lidar[i].copy(), "head_masks": c.masks[i].copy()}
+                for i, agent in enumerate(self.agents)}
+
+    def _info(self, i: int) -> dict[str, Any]:
+        c = self.core
+        winner = c.winner()
+        return {
+            "reward_terms": dict(zip(REWARD_TERMS, c.reward_terms[i].tolist())),
+            "position": c.state[i, :3].tolist(),
+            "health": float(c.state[i, S_HEALTH]),
+            "ammo": int(c.state[i, S_MAG]),
+            "region": c.region,
+            "shots": c.shot_events(i) if c.n_shots[i] else [],
+            "hits": _hits_by_part(c.shots[i, : c.n_shots[i]]),
+            "kill": winner == i,
+            "winner": None if winner is None else AGENTS[winner],
+        }
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from envs.render import render_top_down
+        return render_top_down(self.core)
+
+    def close(self):
+        pass
+
+    @property
+    def unwrapped(self):
+        return self
+
+
+def _hits_by_part(shots: np.ndarray) -> dict[str, int]:
+    """Rounds that hit each body part this step."""
+    counts = dict.fromkeys(PART_NAMES, 0)
+    for part in shots[:, 6]:
+        if part >= 0:
+            counts[PART_NAMES[int(part)]] += 1
+    return counts
+
+
+def parallel_env(**overrides: Any) -> ArenaParallelEnv:
+    """The arena as a PettingZoo ``ParallelEnv``; keywords override ``ArenaConfig``."""
+    return ArenaParallelEnv(**overrides)
