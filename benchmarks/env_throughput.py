@@ -16,39 +16,12 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np
-from numba import njit
 
 from envs import spaces as sp
+from envs.actions import random_legal_actions
 from envs.parallel_env import parallel_env
 
 RAYS_PER_AGENT_STEP = sp.DEPTH_SHAPE[0] * sp.DEPTH_SHAPE[1] + sp.LIDAR_RAYS
-
-
-@njit(cache=True)
-def _pick_legal(masks, uniforms, offsets, sizes, out):
-    for a in range(masks.shape[0]):
-        for h in range(offsets.shape[0]):
-            legal = 0
-            for v in range(sizes[h]):
-                legal += masks[a, offsets[h] + v]
-            pick = int(uniforms[a, h] * legal)
-            for v in range(sizes[h]):
-                if masks[a, offsets[h] + v]:
-                    if pick == 0:
-                        out[a, h] = v
-                        break
-                    pick -= 1
-
-
-def random_legal_actions(rng: np.random.Generator, masks: np.ndarray) -> np.ndarray:
-    """One uniformly random legal value per head for each row of masks (agents, MASK_SIZE)."""
-    out = np.zeros((masks.shape[0], sp.NUM_HEADS), dtype=np.int64)
-    _pick_legal(masks, rng.random((masks.shape[0], sp.NUM_HEADS)), _OFFSETS, _SIZES, out)
-    return out
-
-
-_OFFSETS = np.array(sp.HEAD_OFFSETS, dtype=np.int64)
-_SIZES = np.array(sp.HEAD_SIZES, dtype=np.int64)
 
 
 def bench_core(env, steps: int, rng) -> float:

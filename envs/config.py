@@ -151,7 +151,7 @@ def _coerce(value: Any, annotation: Any, key: str) -> Any:
             raise ValueError(f"env config: {key}={value!r}, expected true or false")
         return value
     if "int" in text:
-        if isinstance(value, bool) or not float(value).is_integer():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
             raise ValueError(f"env config: {key}={value!r}, expected an integer")
         return int(value)
     if "float" in text:

@@ -11,9 +11,22 @@ from pettingzoo import ParallelEnv
 from envs import spaces as sp
 from envs.arena_map import ArenaMap, generate_map, load_map
 from envs.config import ArenaConfig, make_config
-from envs.sim import NUM_AGENTS, REWARD_TERMS, S_HEALTH, S_MAG, PART_NAMES, ArenaCore
+from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
+# What info[agent] holds each step (all fixed-shape numbers so TorchRL can spec them).
+INFO_KEYS = {
+    "reward_terms": "the step's weighted reward terms, envs.sim.REWARD_TERMS order; they sum to the reward",
+    "position": "x, y, z of the agent's feet, metres",
+    "health": "health left",
+    "ammo": "rounds in the magazine",
+    "region": "spawn region of the match, 0-7",
+    "shots": "(MAX_SHOTS_PER_STEP, 8) rounds fired this step, envs.sim.SHOT_FIELDS columns; rows past num_shots are 0",
+    "num_shots": "rounds fired this step",
+    "hits": "rounds that hit the opponent's head, torso, legs this step",
+    "kill": "this agent killed the opponent this step",
+    "winner": "index of the winning agent once the match is decided, else -1",
+}
 
 
 @functools.lru_cache(maxsize=8)
@@ -35,7 +48,8 @@ class ArenaParallelEnv(ParallelEnv):
     Actions: ``MultiDiscrete`` of the nine heads in ``envs.spaces.HEAD_NAMES``
     order. Observations: a dict of ``envs.spaces.OBSERVATION_KEYS``; the legal
     values of every head are ``head_masks``. ``reset(options={"region": k})``
-    spawns in region k (0-7).
+    spawns in region k (0-7); ``options={"spawn": [(x0, y0), (x1, y1)]}`` puts
+    the agents at given points (scenarios such as a shooting range).
     """
 
     metadata = {"name": "arena_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
@@ -47,24 +61,33 @@ class ArenaParallelEnv(ParallelEnv):
         self.core = ArenaCore(self.config, self.arena_map)
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
+        self.observation_spaces = {a: sp.observation_space() for a in self.possible_agents}
+        self.action_spaces = {a: sp.action_space() for a in self.possible_agents}
         self._np_random = np.random.default_rng()
         self._actions = np.zeros((NUM_AGENTS, sp.NUM_HEADS), dtype=np.int64)
         self._sizes = np.array(sp.HEAD_SIZES, dtype=np.int64)
 
-    # PettingZoo asks these per agent; every agent has the same spaces.
     def observation_space(self, agent: str):
-        return sp.observation_space()
+        return self.observation_spaces[agent]
 
     def action_space(self, agent: str):
-        return sp.action_space()
+        return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._np_random = np.random.default_rng(seed)
-        region = (options or {}).get("region", self.config.region)
+        options = dict(options or {})
+        region = options.pop("region", self.config.region)
+        spawn = options.pop("spawn", None)
+        if options:
+            raise ValueError(f"reset: unknown option(s) {sorted(options)}; known: region, spawn")
         if region is not None and not (isinstance(region, (int, np.integer)) and 0 <= region < 8):
             raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
-        self.core.reset(self._np_random, None if region is None else int(region))
+        if spawn is not None:
+            spawn = np.asarray(spawn, dtype=np.float64)
+            if spawn.shape != (NUM_AGENTS, 2) or not np.isfinite(spawn).all():
+                raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres")
+        self.core.reset(self._np_random, None if region is None else int(region), spawn)
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i) for i, a in enumerate(self.agents)}
 
@@ -141,18 +164,23 @@ class ArenaParallelEnv(ParallelEnv):
                 for i, agent in enumerate(self.agents)}
 
     def _info(self, i: int) -> dict[str, Any]:
+        """Per-step facts for measurement, as fixed-shape numbers (TorchRL turns
+        every info key into a spec): see INFO_KEYS."""
         c = self.core
         winner = c.winner()
+        shots = c.shots[i].astype(np.float32)
+        shots[c.n_shots[i]:] = 0.0
         return {
-            "reward_terms": dict(zip(REWARD_TERMS, c.reward_terms[i].tolist())),
-            "position": c.state[i, :3].tolist(),
+            "reward_terms": c.reward_terms[i].astype(np.float32),
+            "position": c.state[i, :3].astype(np.float32),
             "health": float(c.state[i, S_HEALTH]),
             "ammo": int(c.state[i, S_MAG]),
             "region": c.region,
-            "shots": c.shot_events(i) if c.n_shots[i] else [],
-            "hits": _hits_by_part(c.shots[i, : c.n_shots[i]]),
+            "shots": shots,
+            "num_shots": int(c.n_shots[i]),
+            "hits": _hits_by_part(shots[: c.n_shots[i]]),
             "kill": winner == i,
-            "winner": None if winner is None else AGENTS[winner],
+            "winner": -1 if winner is None else winner,
         }
 
     def render(self):
@@ -169,13 +197,9 @@ class ArenaParallelEnv(ParallelEnv):
         return self
 
 
-def _hits_by_part(shots: np.ndarray) -> dict[str, int]:
-    """Rounds that hit each body part this step."""
-    counts = dict.fromkeys(PART_NAMES, 0)
-    for part in shots[:, 6]:
-        if part >= 0:
-            counts[PART_NAMES[int(part)]] += 1
-    return counts
+def _hits_by_part(shots: np.ndarray) -> np.ndarray:
+    """Rounds that hit each body part (PART_NAMES order) this step."""
+    return np.bincount(shots[:, 6][shots[:, 6] >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
 
 def parallel_env(**overrides: Any) -> ArenaParallelEnv:

@@ -91,5 +91,5 @@ def render_top_down(core: ArenaCore) -> np.ndarray:
         _draw_line(img, scale, x, y, x + 6 * math.cos(yaw), y + 6 * math.sin(yaw), colour, width=3)
         for shot in core.shots[a, : core.n_shots[a]]:
             _draw_line(img, scale, shot[0], shot[1], shot[3], shot[4], SHOT_COLOUR)
-        _draw_disc(img, scale, x, y, max(3.0, 1.5 * scale), colour)
+        _draw_disc(img, scale, x, y, max(5.0, 1.5 * scale), colour)
     return img

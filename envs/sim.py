@@ -982,7 +982,6 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
         for v in (basic[a], opp[a], env[a]):
             for i in range(v.shape[0]):
                 v[i] = _clip(v[i], -1.0, 1.0)
-        st[a, S_DIST_PREV] = math.sqrt((st[1 - a, S_X] - st[a, S_X]) ** 2 + (st[1 - a, S_Y] - st[a, S_Y]) ** 2)
         _write_masks(st, prm, a, masks[a])
 
 
@@ -1010,6 +1009,8 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
         in_open = env_obs[a, E_IN_OPEN] > 0
         if under_fire and in_open and st[a, S_POSTURE] == ST_STAND:
             terms[a, R_EXPOSED] = w[R_EXPOSED]
+    for a in range(NUM_AGENTS):
+        st[a, S_DIST_PREV] = math.sqrt((st[0, S_X] - st[1, S_X]) ** 2 + (st[0, S_Y] - st[1, S_Y]) ** 2)
 
 
 # ===========================================================================
@@ -1082,8 +1083,9 @@ class ArenaCore:
 
     # -- episode ---------------------------------------------------------------
 
-    def reset(self, rng: np.random.Generator, region: int | None = None) -> None:
-        """Spawn both agents in one region, out of each other's sight."""
+    def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None) -> None:
+        """Spawn both agents in one region, out of each other's sight; or, for a
+        scenario, at ``spawn = ((x0, y0), (x1, y1))`` as given."""
         self.rng = rng
         if region is None:
             region = int(rng.integers(len(self.regions)))
@@ -1102,7 +1104,13 @@ class ArenaCore:
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T):
                 st[a, c] = NEVER
-        (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
+        if spawn is None:
+            (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
+        else:
+            (x0, y0), (x1, y1) = spawn
+            for x, y in spawn:
+                if _blocked_at(self.map.blocked, self.cell_size, x, y):
+                    raise ValueError(f"reset: spawn point ({x:g}, {y:g}) is inside an obstacle or off the walkable map")
         for a, (x, y) in enumerate(((x0, y0), (x1, y1))):
             st[a, S_X], st[a, S_Y] = x, y
             st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)
@@ -1148,6 +1156,25 @@ class ArenaCore:
                     if line_of_sight(m.top, cs, ex, ey, eye, tx, ty, zt):
                         return False
         return True
+
+    def place(self, a: int, x: float, y: float, yaw: float = 0.0, pitch: float = 0.0,
+              posture: int = ST_STAND) -> None:
+        """Put agent a at (x, y) on the ground, facing yaw (radians), and refresh
+        what both agents perceive: for scenarios (shooting range, tests)."""
+        if _blocked_at(self.map.blocked, self.cell_size, x, y):
+            raise ValueError(f"place: ({x:g}, {y:g}) is inside an obstacle or off the walkable map")
+        if posture not in (ST_STAND, ST_CROUCH, ST_PRONE):
+            raise ValueError(f"place: posture={posture!r}, expected 0 stand, 1 crouch or 2 prone")
+        st = self.state
+        st[a, S_X], st[a, S_Y] = x, y
+        st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)
+        st[a, S_YAW], st[a, S_PITCH] = yaw, pitch
+        st[a, S_POSTURE] = posture
+        st[a, S_VX] = st[a, S_VY] = st[a, S_VZ] = 0.0
+        st[a, S_AIRBORNE] = 0.0
+        st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
+        perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
+        self._observe()
 
     def step(self, actions: np.ndarray) -> None:
         """Advance one decision with validated actions (2, NUM_HEADS)."""

@@ -1,0 +1,28 @@
+# The arena of the paper: 1000 x 400 m, eight spawn regions, 10 Hz decisions.
+# Keys are envs.config.ArenaConfig (a typed schema: a wrong key or type stops the run).
+map_size: [1000.0, 400.0]
+map_seed: 0
+map_file: null            # a saved map (docs/map_format.md) instead of a generated one
+obstacle_density: 1.0
+max_steps: 3000           # 5 minutes at 10 Hz; 24000 is a 40-minute match
+decision_hz: 10.0
+physics_substeps: 4
+region: null              # null draws a spawn region per match
+spawn_distance: [30.0, 150.0]
+view_fov_deg: 90.0
+depth_vfov_deg: 45.0
+view_range: 300.0
+depth_range: 100.0
+lidar_range: 40.0
+render_mode: null
+rewards:
+  win: 20.0
+  lose: -20.0
+  draw: -25.0
+  navigation: 0.05
+  hit_dealt: 1.0
+  hit_taken: -1.0
+  blind_fire: -0.05
+  jitter: -0.02
+  posture_spam: -0.05
+  exposed_under_fire: -0.05

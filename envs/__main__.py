@@ -1,0 +1,58 @@
+"""Play matches between two random-legal players and report what happened.
+
+    python -m envs [--matches N] [--map-size W H] [--max-steps N] [--seed S] [--picture PATH]
+
+A smoke test of the arena a person can watch: per-match result, length,
+shots and hits, the env's speed, and a top-down picture of the last match.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from envs.actions import random_legal_actions
+from envs.parallel_env import parallel_env
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--matches", type=int, default=3)
+    parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0), metavar=("W", "H"))
+    parser.add_argument("--max-steps", type=int, default=1500, help="decisions per match (10 per second)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--picture", default="arena.png", help="top-down picture of the last match's end")
+    args = parser.parse_args(argv)
+
+    env = parallel_env(map_size=tuple(args.map_size), max_steps=args.max_steps, render_mode="rgb_array")
+    rng = np.random.default_rng(args.seed)
+    steps_total, t0 = 0, time.perf_counter()
+    for match in range(args.matches):
+        obs, infos = env.reset(seed=args.seed + match)
+        region = infos["player_0"]["region"]
+        shots = np.zeros(2, int)
+        hits = np.zeros(2, int)
+        while env.agents:
+            acts = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in env.agents]))
+            obs, rewards, _, _, infos = env.step({a: acts[i] for i, a in enumerate(env.agents)})
+            shots += [infos[a]["num_shots"] for a in ("player_0", "player_1")]
+            hits += [infos[a]["hits"].sum() for a in ("player_0", "player_1")]
+            steps_total += 1
+        winner = infos["player_0"]["winner"]
+        result = "draw (timeout)" if winner == -1 else f"player_{winner} wins"
+        print(f"match {match}: region {region}, {env.core.step_count} steps, {result}; "
+              f"shots {shots.tolist()}, hits {hits.tolist()}", flush=True)
+    elapsed = time.perf_counter() - t0
+    print(f"{2 * steps_total / elapsed:,.0f} agent-steps/s including reset and picture-free play")
+    if args.picture:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        plt.imsave(args.picture, env.render())
+        print(f"wrote {args.picture}")
+
+
+if __name__ == "__main__":
+    main()

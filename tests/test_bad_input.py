@@ -1,0 +1,94 @@
+"""Every kind of bad input is a ValueError naming what was wrong, and changes nothing."""
+
+import numpy as np
+import pytest
+
+from envs import make_config, parallel_env
+from envs import spaces as sp
+
+from conftest import SMALL
+
+GOOD = sp.NOOP_ACTION
+
+
+def snapshot(env):
+    c = env.core
+    return [a.copy() for a in (c.state, c.world, c.basic, c.opponent, c.env, c.depth, c.lidar, c.masks, c.track,
+                               c.prev_action)] + [list(env.agents)]
+
+
+def with_head(head: str, value):
+    a = GOOD.tolist()
+    a[sp.HEAD_INDEX[head]] = value
+    return np.array(a)
+
+
+BAD_ACTIONS = {
+    "missing agent": ({"player_0": GOOD}, "no action for agent.*player_1"),
+    "unknown agent": ({"player_0": GOOD, "player_1": GOOD, "player_9": GOOD}, "unknown agent.*player_9"),
+    "head missing": ({"player_0": GOOD[:8], "player_1": GOOD}, r"player_0: action has shape \(8,\), expected \(9,\)"),
+    "2-d action": ({"player_0": GOOD[None], "player_1": GOOD}, "player_0: action has shape"),
+    "value out of range": ({"player_0": GOOD, "player_1": with_head("motion", 17)},
+                           r"player_1: head 'motion' is 17, expected an integer in \[0, 16\]"),
+    "negative value": ({"player_0": with_head("fire", -1), "player_1": GOOD}, r"head 'fire' is -1.*\[0, 1\]"),
+    "NaN": ({"player_0": with_head("gun_yaw", float("nan")), "player_1": GOOD},
+            r"head 'gun_yaw' is nan, expected an integer in \[0, 12\]"),
+    "fractional": ({"player_0": with_head("posture", 1.5), "player_1": GOOD}, "head 'posture' is 1.5"),
+    "strings": ({"player_0": np.array(["a"] * 9), "player_1": GOOD}, "dtype <U1, expected integers"),
+    "not a dict": ([GOOD, GOOD], "actions must be a dict"),
+}
+
+
+@pytest.mark.parametrize("actions,message", BAD_ACTIONS.values(), ids=BAD_ACTIONS.keys())
+def test_bad_action_raises_value_error_and_leaves_the_state_as_it_was(actions, message):
+    env = parallel_env(**SMALL)
+    twin = parallel_env(**SMALL)
+    env.reset(seed=3)
+    twin.reset(seed=3)
+    for e in (env, twin):
+        e.step({"player_0": GOOD, "player_1": GOOD})
+    before = snapshot(env)
+    with pytest.raises(ValueError, match=message):
+        env.step(actions)
+    after = snapshot(env)
+    assert all(np.array_equal(x, y) for x, y in zip(before, after))
+    # and the episode goes on exactly as if nothing had happened
+    a, _, _, _, _ = env.step({"player_0": GOOD, "player_1": GOOD})
+    b, _, _, _, _ = twin.step({"player_0": GOOD, "player_1": GOOD})
+    assert all(np.array_equal(a[k]["depth"], b[k]["depth"]) and np.array_equal(a[k]["basic"], b[k]["basic"])
+               for k in a)
+
+
+def test_step_after_the_episode_ended_says_to_reset():
+    env = parallel_env(map_size=(200.0, 160.0), max_steps=1)
+    env.reset(seed=0)
+    env.step({"player_0": GOOD, "player_1": GOOD})
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({"player_0": GOOD, "player_1": GOOD})
+
+
+BAD_CONFIGS = {
+    "unknown key": (dict(max_stepz=10), "unknown key 'max_stepz'"),
+    "unknown nested key": (dict(rifle={"magazin": 3}), "unknown key 'rifle.magazin'"),
+    "wrong type": (dict(max_steps="long"), "max_steps='long', expected an integer"),
+    "out of range": (dict(region=9), "region=9, expected None or a spawn region 0..7"),
+    "bad render mode": (dict(render_mode="human"), "render_mode='human'"),
+    "bad pair": (dict(spawn_distance=(50.0, 10.0)), "spawn_distance"),
+    "nan": (dict(obstacle_density=float("nan")), "obstacle_density=nan, expected a finite number"),
+}
+
+
+@pytest.mark.parametrize("overrides,message", BAD_CONFIGS.values(), ids=BAD_CONFIGS.keys())
+def test_bad_config_names_the_key_and_what_was_expected(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_config(**overrides)
+
+
+def test_bad_reset_options_are_rejected():
+    env = parallel_env(**SMALL)
+    with pytest.raises(ValueError, match="region=8"):
+        env.reset(seed=0, options={"region": 8})
+    with pytest.raises(ValueError, match="unknown option"):
+        env.reset(seed=0, options={"regoin": 1})
+    with pytest.raises(ValueError, match="inside an obstacle or off the walkable map"):
+        env.reset(seed=0, options={"spawn": [(-5.0, 1.0), (20.0, 20.0)]})

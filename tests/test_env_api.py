@@ -1,0 +1,92 @@
+"""Conformance: PettingZoo's own tests, TorchRL's wrapper, spaces honoured, seeds reproduce."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from envs.actions import random_legal_actions
+from envs import parallel_env
+from envs.arena_map import generate_map
+
+from conftest import SMALL
+
+DEFAULT = dict(max_steps=200)
+
+
+@pytest.mark.parametrize("config", [DEFAULT, SMALL], ids=["default_map", "small_arena"])
+def test_pettingzoo_parallel_api(config):
+    parallel_api_test(parallel_env(**config), num_cycles=300)
+
+
+@pytest.mark.parametrize("config", [DEFAULT, SMALL], ids=["default_map", "small_arena"])
+def test_pettingzoo_parallel_seed(config):
+    parallel_seed_test(lambda: parallel_env(**config), num_cycles=200)
+
+
+def test_torchrl_wrapper_passes_check_env_specs():
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    env = PettingZooWrapper(env=parallel_env(**SMALL), categorical_actions=True, seed=0)
+    assert env.group_map == {"player": ["player_0", "player_1"]}
+    check_env_specs(env)
+    rollout = env.rollout(5)
+    assert rollout["player", "observation", "depth"].shape == (5, 2, 40, 80)
+    assert rollout["player", "action"].shape == (5, 2, 9)
+
+
+def _rollout_observations(env, steps, seed):
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        yield obs
+        acts = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in env.agents]))
+        obs, *_ = env.step({a: acts[i] for i, a in enumerate(env.agents)})
+        if not env.agents:
+            obs, _ = env.reset()
+
+
+@pytest.mark.parametrize("config,steps", [(SMALL, 1500), (DEFAULT, 400)], ids=["small_arena", "default_map"])
+def test_observations_stay_finite_and_inside_their_spaces(config, steps):
+    env = parallel_env(**config)
+    space = env.observation_space("player_0")
+    for obs in _rollout_observations(env, steps, seed=3):
+        for agent, o in obs.items():
+            for key, value in o.items():
+                assert np.all(np.isfinite(value)), (agent, key)
+            assert space.contains(o), agent
+
+
+def test_same_seed_gives_the_same_map_bit_for_bit():
+    a, b = generate_map(200.0, 160.0, seed=5), generate_map(200.0, 160.0, seed=5)
+    assert np.array_equal(a.top, b.top) and np.array_equal(a.obstacles, b.obstacles)
+    assert a.content_hash() == b.content_hash()
+    assert generate_map(200.0, 160.0, seed=6).content_hash() != a.content_hash()
+
+
+def test_same_seed_gives_the_same_episode_and_another_seed_does_not():
+    def episode(seed):
+        env = parallel_env(**SMALL)
+        return [np.concatenate([o["basic"] for o in obs.values()]) for obs in _rollout_observations(env, 60, seed)]
+
+    first, again, other = episode(11), episode(11), episode(12)
+    assert all(np.array_equal(x, y) for x, y in zip(first, again))
+    assert not np.array_equal(first[0], other[0])
+
+
+def test_reset_region_option_spawns_there():
+    env = parallel_env(**SMALL)
+    for region in range(8):
+        _, infos = env.reset(seed=region, options={"region": region})
+        assert infos["player_0"]["region"] == region
+
+
+def test_rgb_array_render_draws_both_agents():
+    env = parallel_env(render_mode="rgb_array", **SMALL)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    from envs.render import AGENT_COLOURS
+    for colour in AGENT_COLOURS:
+        assert (frame == colour).all(axis=2).sum() > 5
+    assert parallel_env(**SMALL).render() is None
