@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import Any
 
 import numpy as np
@@ -80,7 +81,8 @@ class ArenaParallelEnv(ParallelEnv):
         region = options.pop("region", self.config.region)
         spawn = options.pop("spawn", None)
         if options:
-            raise ValueError(f"reset: unknown option(s) {sorted(options)}; known: region, spawn")
+            # Not an error: PettingZoo's own API test passes options of its own.
+            warnings.warn(f"reset: ignoring unknown option(s) {sorted(options)}; known: region, spawn", stacklevel=2)
         if region is not None and not (isinstance(region, (int, np.integer)) and 0 <= region < 8):
             raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
         if spawn is not None:

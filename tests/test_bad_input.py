@@ -88,7 +88,7 @@ def test_bad_reset_options_are_rejected():
     env = parallel_env(**SMALL)
     with pytest.raises(ValueError, match="region=8"):
         env.reset(seed=0, options={"region": 8})
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.warns(UserWarning, match="ignoring unknown option.*regoin"):
         env.reset(seed=0, options={"regoin": 1})
     with pytest.raises(ValueError, match="inside an obstacle or off the walkable map"):
         env.reset(seed=0, options={"spawn": [(-5.0, 1.0), (20.0, 20.0)]})
