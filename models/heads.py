@@ -1,0 +1,212 @@
+"""The nine action heads, produced in sequence with hierarchical masks, and
+their distribution.
+
+Head order is ``envs.spaces.HEAD_NAMES`` (fire, gun_yaw, gun_pitch, move_type,
+path_type, motion, posture, lean, special), the order of the action vector.
+Head ``h`` sees the policy torso's features plus the sum of the embeddings of
+the values chosen by heads ``0..h-1`` (auto-regressive embedding, one
+embedding row per head value in the flat ``head_masks`` layout). Its legal
+values are the env's mask for that head AND the rule table of
+``models/rules.py`` over the values already chosen, with the fallback
+documented there.
+
+:class:`AutoregressiveMaskedHeads` is a ``torch.distributions.Distribution``
+over the whole 9-value action that ``ProbabilisticActor`` builds and
+``ClipPPOLoss`` scores:
+
+* ``sample`` / ``sample_and_log_prob`` run head by head;
+* ``log_prob(action)`` is one teacher-forced pass (all heads at once, the
+  embeddings of the given values) and is the sum of the heads' log-probs;
+* ``entropy()`` is the sum over heads of each head's entropy given the values
+  before it, along the stored ``action`` when the distribution was built with
+  one (as in the loss), else along a fresh sample: a one-sample estimate of
+  the joint entropy by the chain rule; ``head_entropy()`` gives each head's;
+* ``mode`` / ``deterministic_sample``: greedy decoding, each head's most
+  likely legal value given the greedy values before it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import distributions as D
+from torch import nn
+
+from envs.spaces import HEAD_OFFSETS, HEAD_SIZES, MASK_SIZE, NUM_HEADS
+from models.rules import forbid_matrix
+
+MAX_HEAD = max(HEAD_SIZES)
+
+
+def _masked_log_softmax(logits: torch.Tensor, legal: torch.Tensor) -> torch.Tensor:
+    return torch.log_softmax(logits.masked_fill(~legal, torch.finfo(logits.dtype).min), dim=-1)
+
+
+def _with_fallback(legal: torch.Tensor, env: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Rules give way where they leave nothing; an empty env mask gives way to every valid value."""
+    legal = torch.where(legal.any(-1, keepdim=True), legal, env)
+    return torch.where(legal.any(-1, keepdim=True), legal, valid)
+
+
+class AutoregressiveHeads(nn.Module):
+    """Parameters of the nine heads; ``forward`` is the policy torso over the core features."""
+
+    def __init__(self, core_size: int, width: int, hidden: int, action_rules: bool = True):
+        super().__init__()
+        self.torso = nn.Sequential(nn.Linear(core_size, width), nn.ReLU())
+        self.embedding = nn.Embedding(MASK_SIZE, width)
+        # The heads' layers, packed as [head, in, out] so teacher forcing runs
+        # all heads in one batched matmul; head h uses out columns [:HEAD_SIZES[h]].
+        self.w1 = nn.Parameter(torch.empty(NUM_HEADS, width, hidden))
+        self.b1 = nn.Parameter(torch.zeros(NUM_HEADS, hidden))
+        self.w2 = nn.Parameter(torch.empty(NUM_HEADS, hidden, MAX_HEAD))
+        self.b2 = nn.Parameter(torch.zeros(NUM_HEADS, MAX_HEAD))
+        nn.init.normal_(self.embedding.weight, std=1.0 / math.sqrt(width))
+        nn.init.normal_(self.w1, std=math.sqrt(2.0 / width))
+        # A small output layer: the first policy is near uniform over legal values.
+        nn.init.normal_(self.w2, std=0.01 / math.sqrt(hidden))
+
+        # Layout tables, not state: never saved in a snapshot.
+        self.register_buffer("offsets", torch.tensor(HEAD_OFFSETS), persistent=False)
+        pad_index = torch.full((NUM_HEADS, MAX_HEAD), MASK_SIZE)  # MASK_SIZE: an always-False column
+        for h, (o, n) in enumerate(zip(HEAD_OFFSETS, HEAD_SIZES)):
+            pad_index[h, :n] = torch.arange(o, o + n)
+        self.register_buffer("pad_index", pad_index, persistent=False)
+        self.register_buffer("valid", pad_index < MASK_SIZE, persistent=False)
+        forbid = torch.from_numpy(forbid_matrix()) if action_rules else torch.zeros(MASK_SIZE, MASK_SIZE, dtype=torch.bool)
+        self.register_buffer("forbid", forbid, persistent=False)
+
+    def forward(self, core: torch.Tensor) -> torch.Tensor:
+        return self.torso(core)
+
+    def head_logits(self, h: int, x: torch.Tensor) -> torch.Tensor:
+        """Logits of head ``h`` from its input ``x`` (torso features + embeddings of earlier values)."""
+        n = HEAD_SIZES[h]
+        hidden = torch.relu(x @ self.w1[h] + self.b1[h])
+        return hidden @ self.w2[h, :, :n] + self.b2[h, :n]
+
+    def all_logits(self, x: torch.Tensor) -> torch.Tensor:
+        """Padded logits ``[*, NUM_HEADS, MAX_HEAD]`` of every head from inputs ``[*, NUM_HEADS, width]``."""
+        lead = x.shape[:-2]
+        x = x.reshape(-1, NUM_HEADS, x.shape[-1]).transpose(0, 1)
+        hidden = torch.relu(torch.baddbmm(self.b1.unsqueeze(1), x, self.w1))
+        logits = torch.baddbmm(self.b2.unsqueeze(1), hidden, self.w2)
+        return logits.transpose(0, 1).reshape(*lead, NUM_HEADS, MAX_HEAD)
+
+    def _pad(self, flat: torch.Tensor) -> torch.Tensor:
+        """A flat ``[*, MASK_SIZE]`` bool vector as ``[*, NUM_HEADS, MAX_HEAD]``, padding False."""
+        return torch.cat([flat, flat.new_zeros(*flat.shape[:-1], 1)], dim=-1)[..., self.pad_index]
+
+    def teacher_forced(self, features: torch.Tensor, env_masks: torch.Tensor, action: torch.Tensor):
+        """Per-head log-probs ``[*, NUM_HEADS, MAX_HEAD]`` and legal masks given the whole action, in one pass."""
+        flat = action + self.offsets
+        emb = self.embedding(flat)
+        before = torch.cat([torch.zeros_like(emb[..., :1, :]), emb[..., :-1, :].cumsum(-2)], dim=-2)
+        logits = self.all_logits(features.unsqueeze(-2) + before)
+        env = self._pad(env_masks)
+        legal = _with_fallback(env & ~self._pad(self.forbid[flat].any(-2)), env, self.valid)
+        return _masked_log_softmax(logits, legal), legal
+
+    def decode(self, features: torch.Tensor, env_masks: torch.Tensor, greedy: bool):
+        """Choose the heads one by one: the action ``[*, NUM_HEADS]`` and its per-head log-probs."""
+        before = torch.zeros_like(features)
+        forbidden = torch.zeros_like(env_masks)
+        values, log_probs = [], []
+        for h, (o, n) in enumerate(zip(HEAD_OFFSETS, HEAD_SIZES)):
+            env = env_masks[..., o:o + n]
+            legal = _with_fallback(env & ~forbidden[..., o:o + n], env, torch.ones_like(env))
+            logp = _masked_log_softmax(self.head_logits(h, features + before), legal)
+            if greedy:
+                value = logp.argmax(-1)
+            else:
+                probs = logp.detach().exp().reshape(-1, n)
+                value = torch.multinomial(probs, 1).reshape(logp.shape[:-1])
+            values.append(value)
+            log_probs.append(logp.gather(-1, value.unsqueeze(-1)).squeeze(-1))
+            if h + 1 < NUM_HEADS:
+                before = before + self.embedding(value + o)
+                forbidden = forbidden | self.forbid[value + o]
+        return torch.stack(values, -1), torch.stack(log_probs, -1)
+
+
+class AutoregressiveMaskedHeads(D.Distribution):
+    """The distribution of the whole action (see the module doc).
+
+    ``features``: the torso's output ``[*batch, width]``; ``head_masks``: the
+    env's flat 0/1 masks ``[*batch, MASK_SIZE]``; ``heads``: the
+    :class:`AutoregressiveHeads` holding the parameters; ``action``: a stored
+    action ``[*batch, NUM_HEADS]`` to teacher-force (absent while collecting).
+    """
+
+    arg_constraints: dict = {}
+    has_rsample = False
+
+    def __init__(
+        self,
+        features: torch.Tensor,
+        head_masks: torch.Tensor,
+        heads: AutoregressiveHeads,
+        action: torch.Tensor | None = None,
+    ):
+        self.features = features
+        self.env_masks = head_masks.bool()
+        self.heads = heads
+        self.action = action
+        super().__init__(batch_shape=features.shape[:-1], event_shape=(NUM_HEADS,), validate_args=False)
+        # Computed here, not lazily: a loss may swap the parameters in only
+        # around the construction of the distribution.
+        self._teacher = None if action is None else heads.teacher_forced(features, self.env_masks, action)
+
+    def _expanded(self, sample_shape):
+        shape = torch.Size(sample_shape) + self.batch_shape
+        return self.features.expand(*shape, -1), self.env_masks.expand(*shape, -1)
+
+    def _teacher_pass(self, value: torch.Tensor):
+        if value is self.action:
+            return self._teacher
+        features, masks = self.features, self.env_masks
+        if value.shape[:-1] != self.batch_shape:
+            features, masks = self._expanded(value.shape[:-1 - len(self.batch_shape)])
+        return self.heads.teacher_forced(features, masks, value)
+
+    def sample_and_log_prob(self, sample_shape=torch.Size()):
+        """A sampled action and its log-prob, from the sampling pass itself."""
+        value, log_probs = self.heads.decode(*self._expanded(sample_shape), greedy=False)
+        return value, log_probs.sum(-1)
+
+    def sample(self, sample_shape=torch.Size()) -> torch.Tensor:
+        with torch.no_grad():
+            return self.heads.decode(*self._expanded(sample_shape), greedy=False)[0]
+
+    @property
+    def mode(self) -> torch.Tensor:
+        with torch.no_grad():
+            return self.heads.decode(self.features, self.env_masks, greedy=True)[0]
+
+    @property
+    def deterministic_sample(self) -> torch.Tensor:
+        return self.mode
+
+    def legal_values(self, value: torch.Tensor) -> torch.Tensor:
+        """The legal values ``[*, NUM_HEADS, MAX_HEAD]`` of each head given the earlier values of ``value``."""
+        return self._teacher_pass(value)[1]
+
+    def head_log_prob(self, value: torch.Tensor) -> torch.Tensor:
+        """Each head's log-prob ``[*, NUM_HEADS]`` of ``value``, teacher-forced."""
+        log_probs, _ = self._teacher_pass(value)
+        return log_probs.gather(-1, value.unsqueeze(-1)).squeeze(-1)
+
+    def log_prob(self, value: torch.Tensor) -> torch.Tensor:
+        return self.head_log_prob(value).sum(-1)
+
+    def head_entropy(self) -> torch.Tensor:
+        """Each head's entropy ``[*batch, NUM_HEADS]`` given the earlier values (stored action, or a sample)."""
+        if self._teacher is None:
+            log_probs, legal = self._teacher_pass(self.sample())
+        else:
+            log_probs, legal = self._teacher
+        return -torch.where(legal, log_probs.exp() * log_probs, 0.0).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        return self.head_entropy().sum(-1)
