@@ -71,6 +71,19 @@ class RifleConfig:
 
 
 @dataclass
+class NsrlConfig:
+    """The two rule enhancements of NSRL; both off is the paper's pure-RL baseline."""
+
+    navmesh: bool = True  # path_type may choose navmesh paths; off masks them out
+    shooting_rules: bool = True  # in combat shots land in the confidence region of a body part; off: raw aim
+    navmesh_slice_steps: int = 10  # navmesh requests are honoured every this many decisions
+    navmesh_time_limit_s: float = 30.0  # a running path stops after this long
+    navmesh_true_target: bool = False  # path to the opponent's true position, not its last known one
+    confidence_angle_deg: float = math.degrees(math.atan(40.0 / 1500.0))  # the paper's baseline angle
+    burst_gap_s: float = 0.25  # a shot this soon after the previous one lands within r/3 of it
+
+
+@dataclass
 class ArenaConfig:
     """Everything that defines a match in the arena."""
 
@@ -92,6 +105,7 @@ class ArenaConfig:
     combatant: CombatantConfig = field(default_factory=CombatantConfig)
     rifle: RifleConfig = field(default_factory=RifleConfig)
     rewards: RewardWeights = field(default_factory=RewardWeights)
+    nsrl: NsrlConfig = field(default_factory=NsrlConfig)
 
     @property
     def dt(self) -> float:
@@ -122,6 +136,10 @@ class ArenaConfig:
         need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,
              "rifle.rounds_per_minute", "at most one round per physics sub-step")
         need(self.combatant.max_health > 0, "combatant.max_health", "> 0")
+        need(self.nsrl.navmesh_slice_steps >= 1, "nsrl.navmesh_slice_steps", ">= 1")
+        need(self.nsrl.navmesh_time_limit_s > 0, "nsrl.navmesh_time_limit_s", "> 0")
+        need(0 < self.nsrl.confidence_angle_deg < 45, "nsrl.confidence_angle_deg", "in (0, 45) degrees")
+        need(self.nsrl.burst_gap_s >= 0, "nsrl.burst_gap_s", ">= 0")
         return self
 
 

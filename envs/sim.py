@@ -21,6 +21,7 @@ from numba import njit
 from envs import spaces as sp
 from envs.arena_map import ArenaMap, spawn_regions
 from envs.config import ArenaConfig
+from envs.navmesh import MAX_PATH_CORNERS, Navmesh
 from envs.raycast import build_pyramid, depth_column, lidar_ray, line_of_sight, ray_disc, segment_hit
 
 NUM_AGENTS = 2
@@ -33,8 +34,14 @@ NUM_AGENTS = 2
  S_LAST_SHOT_T, S_LAST_POSTURE_T, S_PREV_YAW_DELTA, S_SEEN_EVER, S_SEEN_X, S_SEEN_Y, S_SEEN_Z,
  S_SEEN_T, S_HEARD_X, S_HEARD_Y, S_HEARD_Z, S_HEARD_T, S_HEARD_NOW, S_HEARD_COUNT, S_INCOMING_DX,
  S_INCOMING_DY, S_INCOMING_T, S_VISIBLE, S_IN_FOV, S_PART_VIS0, S_PART_VIS1, S_PART_VIS2, S_DIST_PREV,
- S_TRACK_T, S_HITS_STEP, S_BLIND_SHOTS_STEP, S_POSTURE_SPAM, S_ALIVE, S_FIRED_STEP) = range(62)
-NUM_STATE = 62
+ S_TRACK_T, S_HITS_STEP, S_BLIND_SHOTS_STEP, S_POSTURE_SPAM, S_ALIVE, S_FIRED_STEP,
+ # navmesh: a path runs, since when, index of the next corner, corners in the path, walking speed
+ S_NAV_RUNNING, S_NAV_T0, S_NAV_I, S_NAV_N, S_NAV_SPEED,
+ # the nearest cover from the last known threat (from the env observation)
+ S_COVER_X, S_COVER_Y, S_COVER_FOUND,
+ # shooting rules: time and angular offset (yaw, pitch) of the last rule-placed shot
+ S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH) = range(73)
+NUM_STATE = 73
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -75,8 +82,8 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_RELOAD_S, P_RANGE, P_SPREAD, P_SPREAD_SPEED, P_SPREAD_CROUCH, P_SPREAD_PRONE, P_SPREAD_ADS,
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_CELL, P_MAX_TOP, P_TIMEOUT_S,
- P_AIR_TIME) = range(42)
-NUM_PARAMS = 42
+ P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP) = range(48)
+NUM_PARAMS = 48
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -128,6 +135,7 @@ TRACK_LEN = 8
 H_OFFSETS = np.array(sp.HEAD_OFFSETS, dtype=np.int64)
 DEPTH_H, DEPTH_W = sp.DEPTH_SHAPE
 NUM_RAND = 64
+RAND_PER_SHOT = 5
 
 
 # ===========================================================================
@@ -334,8 +342,11 @@ def _decide(st, world, a, act, prm, ground, cs):
     posture = int(st[a, S_POSTURE])
     if move == sp.MOVE_SPRINT and (posture != ST_STAND or firing or st[a, S_ADS] > 0):
         move = sp.MOVE_RUN
+    navigating = st[a, S_NAV_RUNNING] > 0
+    if navigating and move == sp.MOVE_STILL:
+        move = sp.MOVE_RUN  # a running path moves the agent; move_type only picks the pace
     st[a, S_SPRINTING] = 1.0 if move == sp.MOVE_SPRINT else 0.0
-    if move == sp.MOVE_STILL or motion == sp.MOTION_NONE:
+    if move == sp.MOVE_STILL or (motion == sp.MOTION_NONE and not navigating):
         speed = 0.0
     elif move == sp.MOVE_WALK:
         speed = prm[P_WALK]
@@ -349,7 +360,10 @@ def _decide(st, world, a, act, prm, ground, cs):
         speed *= prm[P_PRONE_F]
     if st[a, S_ADS] > 0:
         speed *= prm[P_ADS_F]
-    if speed > 0.0:
+    st[a, S_NAV_SPEED] = speed
+    if navigating:
+        pass  # the sub-steps steer along the path
+    elif speed > 0.0:
         ang = st[a, S_YAW] + MOTION_ANGLES[motion]
         st[a, S_VX] = speed * math.cos(ang)
         st[a, S_VY] = speed * math.sin(ang)
@@ -360,15 +374,65 @@ def _decide(st, world, a, act, prm, ground, cs):
     return jitter
 
 
+# Body parts the shooting rule aims at, first visible wins: the torso is the
+# biggest and steadiest target, the head the most lethal, the legs the last resort.
+AIM_PRIORITY = (PART_TORSO, PART_HEAD, PART_LEGS)
+
+
+@njit(cache=True)
+def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
+    """NSRL shooting rule: the direction of a shot at the most visible body part.
+
+    The shot lands inside the confidence region, a cone of angular radius r
+    (the paper's baseline angle arctan(40/1500), so its radius in metres grows
+    with distance) round the part's centre: the offset is a 2-D Gaussian of
+    sigma r/2 truncated at r. A shot within ``burst_gap_s`` of the previous one
+    lands within r/3 of it (and still within r). The barrel settles on the aim
+    point; recoil still kicks it but does not move the impact."""
+    k = -1
+    for part in AIM_PRIORITY:
+        if st[a, S_PART_VIS0 + part] > 0:
+            k = part
+            break
+    if k < 0:
+        k = PART_TORSO
+    px, py = parts_b[k, 0] - ox, parts_b[k, 1] - oy
+    pz = 0.5 * (parts_b[k, 2] + parts_b[k, 3]) - oz
+    aim_yaw = math.atan2(py, px)
+    aim_pitch = math.atan2(pz, math.sqrt(px * px + py * py))
+    r = math.radians(prm[P_CONF_ANGLE])
+    th = 2.0 * math.pi * u_angle
+    if t - st[a, S_BURST_T] <= prm[P_BURST_GAP]:
+        rho = (r / 3.0) * math.sqrt(u_radius)
+        dy = st[a, S_BURST_DYAW] + rho * math.cos(th)
+        dp = st[a, S_BURST_DPITCH] + rho * math.sin(th)
+        norm = math.sqrt(dy * dy + dp * dp)
+        if norm > r:  # back onto the region: never further from the previous shot
+            dy, dp = dy * r / norm, dp * r / norm
+    else:
+        sigma = 0.5 * r
+        # inverse CDF of the Rayleigh radius truncated at r
+        rho = sigma * math.sqrt(-2.0 * math.log(1.0 - u_radius * (1.0 - math.exp(-0.5 * (r / sigma) ** 2))))
+        dy, dp = rho * math.cos(th), rho * math.sin(th)
+    st[a, S_BURST_T] = t
+    st[a, S_BURST_DYAW], st[a, S_BURST_DPITCH] = dy, dp
+    st[a, S_YAW], st[a, S_PITCH] = aim_yaw, aim_pitch
+    return aim_yaw + dy / max(math.cos(aim_pitch), 1e-3), aim_pitch + dp
+
+
 @njit(cache=True)
 def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pending_damage):
     """Fire one round from a at b. Returns the next random index."""
     ox, oy, oz = eye_position(st, a)
-    s = st[a, S_SPREAD] * math.pi / 180.0
-    rr = s * math.sqrt(rand[ri])
-    th = 2.0 * math.pi * rand[ri + 1]
-    yaw = st[a, S_YAW] + st[a, S_RECOIL_YAW] + rr * math.cos(th)
-    pitch = st[a, S_PITCH] + st[a, S_RECOIL_PITCH] + rr * math.sin(th)
+    t = world[W_TIME]
+    if prm[P_RULES] > 0 and st[a, S_VISIBLE] > 0:
+        yaw, pitch = _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, rand[ri], rand[ri + 1])
+    else:
+        s = st[a, S_SPREAD] * math.pi / 180.0
+        rr = s * math.sqrt(rand[ri])
+        th = 2.0 * math.pi * rand[ri + 1]
+        yaw = st[a, S_YAW] + st[a, S_RECOIL_YAW] + rr * math.cos(th)
+        pitch = st[a, S_PITCH] + st[a, S_RECOIL_PITCH] + rr * math.sin(th)
     dx, dy, dz = math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)
     rng = prm[P_RANGE]
     f = segment_hit(top, cs, ox, oy, oz, ox + dx * rng, oy + dy * rng, oz + dz * rng)
@@ -391,7 +455,6 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
         shots[a, k, 6] = part
         shots[a, k, 7] = damage
         n_shot[a] = k + 1
-    t = world[W_TIME]
     # near miss or hit: the target knows where fire comes from
     bx, by, bz = parts_b[PART_TORSO, 0], parts_b[PART_TORSO, 1], 0.5 * (parts_b[PART_TORSO, 2] + parts_b[PART_TORSO, 3])
     along = min(max((bx - ox) * dx + (by - oy) * dy + (bz - oz) * dz, 0.0), t_hit)
@@ -421,11 +484,33 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
     st[a, S_FIRED_STEP] = 1.0
     if st[b, S_VISIBLE] == 0:
         st[a, S_BLIND_SHOTS_STEP] += 1
-    return ri + 5
+    return ri + RAND_PER_SHOT
 
 
 @njit(cache=True)
-def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, n_shot, jitter_out):
+def _steer_along_path(st, a, path, dt):
+    """Velocity toward the path's next corner; corners reached are passed, the
+    last one ends the path."""
+    speed = st[a, S_NAV_SPEED]
+    while True:
+        i = int(st[a, S_NAV_I])
+        if i >= int(st[a, S_NAV_N]):
+            st[a, S_NAV_RUNNING] = 0.0
+            st[a, S_VX] = st[a, S_VY] = 0.0
+            return
+        dx, dy = path[i, 0] - st[a, S_X], path[i, 1] - st[a, S_Y]
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > 0.05:
+            break
+        st[a, S_NAV_I] = i + 1
+    # arrive exactly rather than overshoot the corner
+    v = min(speed, d / dt)
+    st[a, S_VX] = v * dx / d
+    st[a, S_VY] = v * dy / d
+
+
+@njit(cache=True)
+def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, n_shot, jitter_out, nav_path):
     """Advance the match by one decision. Returns True if someone died."""
     for a in range(NUM_AGENTS):
         for c in (S_DMG_TAKEN_STEP, S_DMG_DEALT_STEP, S_SHOTS_STEP, S_HITS_STEP, S_BLIND_SHOTS_STEP,
@@ -449,6 +534,8 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
     for _ in range(n_sub):
         world[W_TIME] += dt
         for a in range(NUM_AGENTS):
+            if st[a, S_NAV_RUNNING] > 0:
+                _steer_along_path(st, a, nav_path[a], dt)
             # horizontal move with sliding along whatever blocks it
             x, y = st[a, S_X], st[a, S_Y]
             nx, ny = x + st[a, S_VX] * dt, y + st[a, S_VY] * dt
@@ -492,7 +579,7 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             cool = st[a, S_FIRE_COOLDOWN] - dt
             if actions[a, sp.H_FIRE] == 1 and st[a, S_MAG] >= 1 and st[a, S_RELOAD_LEFT] <= 0:
                 if cool <= 0.0:
-                    ri = _shoot(st, world, a, b, prm, top, cs, rand, ri % (NUM_RAND - 5), parts[b], shots,
+                    ri = _shoot(st, world, a, b, prm, top, cs, rand, ri % (NUM_RAND - RAND_PER_SHOT), parts[b], shots,
                                 n_shot, pending)
                     cool += prm[P_ROUND_PERIOD]
             else:
@@ -583,7 +670,7 @@ def _age(t, since, scale):
 
 
 @njit(cache=True)
-def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_steps):
+def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_steps, nav_path):
     """Own state: the basic vector."""
     t = world[W_TIME]
     w, h = prm[P_MAP_W], prm[P_MAP_H]
@@ -615,7 +702,18 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
     B[B_RECOIL] = math.degrees(st[a, S_RECOIL_YAW]) / 10.0
     B[B_RECOIL + 1] = math.degrees(st[a, S_RECOIL_PITCH]) / 10.0
     B[B_SPREAD] = st[a, S_SPREAD] / 10.0
-    # B_NAVMESH stays zero: no navmesh path runs in this core
+    if st[a, S_NAV_RUNNING] > 0:
+        B[B_NAVMESH] = 1.0
+        B[B_NAVMESH + 1] = max(1.0 - (t - st[a, S_NAV_T0]) / prm[P_NAV_LIMIT], 0.0)
+        i, n = int(st[a, S_NAV_I]), int(st[a, S_NAV_N])
+        if i < n:
+            dx, dy = nav_path[i, 0] - x, nav_path[i, 1] - y
+            B[B_NAVMESH + 2] = math.sqrt(dx * dx + dy * dy) / 50.0
+            _put_bearing(B, B_NAVMESH + 3, yaw, dx, dy)
+            left = math.sqrt(dx * dx + dy * dy)
+            for j in range(i + 1, n):
+                left += math.sqrt((nav_path[j, 0] - nav_path[j - 1, 0]) ** 2 + (nav_path[j, 1] - nav_path[j - 1, 1]) ** 2)
+            B[B_NAVMESH + 5] = left / 500.0
     B[B_TIME_LEFT] = 1.0 - world[W_STEP] / max_steps
     B[B_REGION + region] = 1.0
     B[B_REGION_POS] = 2.0 * (x - rx0) / (rx1 - rx0) - 1.0
@@ -878,6 +976,7 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
     E[E_IN_OPEN] = 1.0 if best_d > 10.0 else 0.0
     # cover from the threat: just behind the nearest obstacle of each sector, hidden from the
     # last known position when the line from there to the threat is blocked within 10 m
+    st[a, S_COVER_FOUND] = 0.0
     if known:
         best_c = math.inf
         tz = kz + EYE_HEIGHT[ST_STAND]
@@ -909,6 +1008,7 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
                 best_c = cd
                 f, l = _local(yaw, cx - x, cy - y)
                 E[E_COVER], E[E_COVER + 1], E[E_COVER + 2], E[E_COVER + 3] = f / 50.0, l / 50.0, cd / 50.0, 1.0
+                st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
     E[E_BOUNDS_L] = min(_edge_distance(x, y, cyaw, syaw, w, h) / 100.0, 1.0)
     E[E_BOUNDS_L + 1] = min(_edge_distance(x, y, -syaw, cyaw, w, h) / 100.0, 1.0)
     E[E_BOUNDS_L + 2] = min(_edge_distance(x, y, -cyaw, -syaw, w, h) / 100.0, 1.0)
@@ -928,11 +1028,26 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
 
 
 @njit(cache=True)
-def _write_masks(st, prm, a, M):
+def _write_masks(st, world, prm, a, M):
     """The legal values of every head in agent a's state."""
     pitch = st[a, S_PITCH]
     posture = int(st[a, S_POSTURE])
     M[:] = 1
+    # navmesh: a running path holds path_type to "keep"; new requests only on a time slice
+    pt = H_OFFSETS[sp.H_PATH_TYPE]
+    if prm[P_NAVMESH] == 0:
+        M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_KEEP] = M[pt + sp.PATH_NAVMESH_COVER] = 0
+    elif st[a, S_NAV_RUNNING] > 0:
+        M[pt + sp.PATH_ATOMIC] = M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_COVER] = 0
+    else:
+        on_slice = int(world[W_STEP]) % int(prm[P_SLICE]) == 0
+        known = st[a, S_SEEN_T] > NEVER / 2 or st[a, S_HEARD_T] > NEVER / 2
+        if not (on_slice and known):
+            M[pt + sp.PATH_NAVMESH_TARGET] = 0
+        if not (on_slice and st[a, S_NAV_I] < st[a, S_NAV_N]):
+            M[pt + sp.PATH_NAVMESH_KEEP] = 0
+        if not (on_slice and st[a, S_COVER_FOUND] > 0):
+            M[pt + sp.PATH_NAVMESH_COVER] = 0
     reloading = st[a, S_RELOAD_LEFT] > 0
     airborne = st[a, S_AIRBORNE] > 0
     if st[a, S_MAG] < 1 or reloading:
@@ -962,7 +1077,8 @@ def _write_masks(st, prm, a, M):
 
 @njit(cache=True)
 def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, obst_h2, ground2, cs, track, prev_action,
-                   regions, basic, opp, env, depth, lidar, masks, max_steps, lidar_kind, lidar_dist_height, column_dirs):
+                   regions, basic, opp, env, depth, lidar, masks, max_steps, lidar_kind, lidar_dist_height, column_dirs,
+                   nav_path):
     """Write every agent's observation vectors, images and masks."""
     parts = np.empty((3, 5))
     tan_rows = np.empty(DEPTH_H)
@@ -971,7 +1087,7 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
         basic[a, :] = 0.0
         opp[a, :] = 0.0
         env[a, :] = 0.0
-        _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, basic[a], max_steps)
+        _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, basic[a], max_steps, nav_path[a])
         body_parts(st, 1 - a, parts)
         known, kx, ky, kz = _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, opp[a], parts)
         _render_depth(st, prm, tops, levels, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs)
@@ -982,7 +1098,7 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
         for v in (basic[a], opp[a], env[a]):
             for i in range(v.shape[0]):
                 v[i] = _clip(v[i], -1.0, 1.0)
-        _write_masks(st, prm, a, masks[a])
+        _write_masks(st, world, prm, a, masks[a])
 
 
 @njit(cache=True)
@@ -1052,6 +1168,8 @@ class ArenaCore:
         self.lidar_dist_height = np.zeros((2, sp.LIDAR_RAYS))
         column_angles = 0.5 * math.radians(config.view_fov_deg) * (1.0 - (2.0 * np.arange(DEPTH_W) + 1.0) / DEPTH_W)
         self.column_dirs = np.stack([np.cos(column_angles), np.sin(column_angles)], axis=1)
+        self.nav_path = np.zeros((n, MAX_PATH_CORNERS, 2))
+        self.navmesh = Navmesh.for_map(arena_map) if config.nsrl.navmesh else None
         self.terminated = False
         self.truncated = False
         self.rng = np.random.default_rng()
@@ -1079,6 +1197,10 @@ class ArenaCore:
         p[P_MAX_TOP] = float(m.top.max())
         p[P_TIMEOUT_S] = c.max_steps * c.dt
         p[P_AIR_TIME] = 2.0 * cb.jump_speed / cb.gravity
+        ns = c.nsrl
+        p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
+        p[P_SLICE], p[P_NAV_LIMIT] = ns.navmesh_slice_steps, ns.navmesh_time_limit_s
+        p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
         return p
 
     # -- episode ---------------------------------------------------------------
@@ -1102,7 +1224,7 @@ class ArenaCore:
             st[a, S_RESERVE] = self.config.rifle.reserve
             st[a, S_ALIVE] = 1.0
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
-                      S_TRACK_T):
+                      S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER
         if spawn is None:
             (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
@@ -1172,6 +1294,7 @@ class ArenaCore:
         st[a, S_POSTURE] = posture
         st[a, S_VX] = st[a, S_VY] = st[a, S_VZ] = 0.0
         st[a, S_AIRBORNE] = 0.0
+        st[a, S_NAV_RUNNING] = st[a, S_NAV_I] = st[a, S_NAV_N] = 0.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
@@ -1180,8 +1303,10 @@ class ArenaCore:
         """Advance one decision with validated actions (2, NUM_HEADS)."""
         rand = self.rng.random(NUM_RAND)
         st, m, cs = self.state, self.map, self.cell_size
+        if self.navmesh is not None:
+            self._navmesh_decisions(actions)
         died = step_kernel(st, self.world, actions, self.params, m.top, m.ground, m.blocked, cs, rand,
-                           self.shots, self.n_shots, self.jitter)
+                           self.shots, self.n_shots, self.jitter, self.nav_path)
         self.prev_action[:] = actions
         perceive_kernel(st, self.world, self.params, m.top, cs, self.track)
         self._observe()
@@ -1190,13 +1315,52 @@ class ArenaCore:
         reward_kernel(st, self.world, self.env, self.reward_weights, self.terminated, self.truncated,
                       self.jitter, self.reward_terms)
 
+    def _navmesh_decisions(self, actions: np.ndarray) -> None:
+        """Start, resume or stop navmesh paths (the time-sliced part of the rule)."""
+        st, ns = self.state, self.config.nsrl
+        t = self.world[W_TIME]
+        on_slice = self.step_count % ns.navmesh_slice_steps == 0
+        for a in range(NUM_AGENTS):
+            if st[a, S_NAV_RUNNING] > 0:
+                if st[a, S_VISIBLE] > 0 or t - st[a, S_NAV_T0] >= ns.navmesh_time_limit_s:
+                    st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, or the path took too long
+                continue
+            request = actions[a, sp.H_PATH_TYPE]
+            if not on_slice or request == sp.PATH_ATOMIC:
+                continue
+            if request == sp.PATH_NAVMESH_KEEP:
+                if st[a, S_NAV_I] < st[a, S_NAV_N]:
+                    st[a, S_NAV_RUNNING], st[a, S_NAV_T0] = 1.0, t
+                continue
+            goal = self._navmesh_goal(a, request)
+            path = None if goal is None else self.navmesh.find_path(st[a, [S_X, S_Y]], goal)
+            if path is None:
+                continue  # nothing to go to: this step moves atomically
+            n = min(len(path), MAX_PATH_CORNERS)
+            self.nav_path[a, :n] = path[:n]
+            st[a, S_NAV_N], st[a, S_NAV_I] = n, 1
+            st[a, S_NAV_RUNNING], st[a, S_NAV_T0] = 1.0, t
+
+    def _navmesh_goal(self, a: int, request: int):
+        st = self.state
+        if request == sp.PATH_NAVMESH_COVER:
+            return (st[a, S_COVER_X], st[a, S_COVER_Y]) if st[a, S_COVER_FOUND] > 0 else None
+        if self.config.nsrl.navmesh_true_target:
+            return st[1 - a, S_X], st[1 - a, S_Y]
+        # the newer of the last seen and the last heard position
+        if st[a, S_SEEN_T] <= NEVER / 2 and st[a, S_HEARD_T] <= NEVER / 2:
+            return None
+        if st[a, S_SEEN_T] >= st[a, S_HEARD_T]:
+            return st[a, S_SEEN_X], st[a, S_SEEN_Y]
+        return st[a, S_HEARD_X], st[a, S_HEARD_Y]
+
     def _observe(self) -> None:
         m = self.map
         observe_kernel(self.state, self.world, self.params, m.top, self.tops, self.kinds, self.levels, m.ground, m.blocked,
                        self.obstacle_height_2m, self.ground_2m, self.cell_size, self.track, self.prev_action,
                        self.regions, self.basic, self.opponent, self.env, self.depth, self.lidar, self.masks,
                        self.config.max_steps, self.lidar_kind, self.lidar_dist_height,
-                       self.column_dirs)
+                       self.column_dirs, self.nav_path)
 
     # -- read-outs -------------------------------------------------------------
 

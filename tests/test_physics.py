@@ -13,6 +13,10 @@ from envs.actions import random_legal_actions
 from conftest import SMALL, box, face, flat_map, scenario
 
 
+# Ballistics tests aim by hand: the shooting rule would move the aim point.
+RAW_AIM = {"shooting_rules": False}
+
+
 def act(**heads) -> np.ndarray:
     """The no-op action with some heads set by name."""
     a = sp.NOOP_ACTION.copy()
@@ -80,8 +84,9 @@ def sp_torso():
     return sim.PART_NAMES.index("torso")
 
 
-def test_a_prone_target_behind_low_cover_cannot_be_hit():
-    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 0.9)]))
+@pytest.mark.parametrize("rules", [True, False], ids=["shooting_rules", "raw_aim"])
+def test_a_prone_target_behind_low_cover_cannot_be_hit(rules):
+    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 0.9)]), nsrl={"shooting_rules": rules})
     env.core.place(0, 40.0, 40.0)
     env.core.place(1, 50.2, 40.0, yaw=math.pi, posture=sim.ST_PRONE)
     assert env.core.state[0, sim.S_VISIBLE] == 0.0
@@ -89,13 +94,13 @@ def test_a_prone_target_behind_low_cover_cannot_be_hit():
     for pitch_height in np.linspace(0.0, 0.6, 12):
         face(env, 0, 1, part_height=pitch_height)
         for _ in range(5):
-            _, _, _, _, infos = step(env, act(fire=1, posture=sp.POSTURE_STAND))
+            _, _, _, _, infos = step(env, act(fire=1), act(posture=sp.POSTURE_PRONE))
             hits += int(infos["player_0"]["hits"].sum())
     assert hits == 0 and env.core.state[1, sim.S_HEALTH] == 100.0
 
 
 def test_the_same_target_standing_behind_the_low_cover_is_visible_and_hittable():
-    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 0.9)]))
+    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 0.9)]), nsrl=RAW_AIM)
     env.core.place(0, 40.0, 40.0)
     env.core.place(1, 50.2, 40.0, yaw=math.pi)
     face(env, 0, 1, part_height=1.6)
@@ -109,7 +114,7 @@ def test_the_same_target_standing_behind_the_low_cover_is_visible_and_hittable()
 def test_damage_depends_on_the_body_part():
     damage = {}
     for part, height in (("head", 1.62), ("torso", 1.2), ("legs", 0.45)):
-        env = scenario(flat_map())
+        env = scenario(flat_map(), nsrl=RAW_AIM)
         env.core.place(0, 40.0, 40.0)
         env.core.place(1, 48.0, 40.0, yaw=math.pi)
         face(env, 0, 1, part_height=height)
@@ -202,7 +207,7 @@ def test_gunfire_is_heard_within_the_radius_only():
 
 
 def test_simultaneous_kills_are_a_draw_not_a_win_for_the_first_index():
-    env = scenario(flat_map())
+    env = scenario(flat_map(), nsrl=RAW_AIM)
     env.core.place(0, 40.0, 40.0)
     env.core.place(1, 50.0, 40.0, yaw=math.pi)
     face(env, 0, 1, part_height=1.62)
