@@ -82,8 +82,8 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_RELOAD_S, P_RANGE, P_SPREAD, P_SPREAD_SPEED, P_SPREAD_CROUCH, P_SPREAD_PRONE, P_SPREAD_ADS,
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_CELL, P_MAX_TOP, P_TIMEOUT_S,
- P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP) = range(48)
-NUM_PARAMS = 48
+ P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET) = range(49)
+NUM_PARAMS = 49
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -1041,7 +1041,7 @@ def _write_masks(st, world, prm, a, M):
         M[pt + sp.PATH_ATOMIC] = M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_COVER] = 0
     else:
         on_slice = int(world[W_STEP]) % int(prm[P_SLICE]) == 0
-        known = st[a, S_SEEN_T] > NEVER / 2 or st[a, S_HEARD_T] > NEVER / 2
+        known = st[a, S_SEEN_T] > NEVER / 2 or st[a, S_HEARD_T] > NEVER / 2 or prm[P_TRUE_TARGET] > 0
         if not (on_slice and known):
             M[pt + sp.PATH_NAVMESH_TARGET] = 0
         if not (on_slice and st[a, S_NAV_I] < st[a, S_NAV_N]):
@@ -1201,6 +1201,7 @@ class ArenaCore:
         p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
         p[P_SLICE], p[P_NAV_LIMIT] = ns.navmesh_slice_steps, ns.navmesh_time_limit_s
         p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
+        p[P_TRUE_TARGET] = float(ns.navmesh_true_target)
         return p
 
     # -- episode ---------------------------------------------------------------

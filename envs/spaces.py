@@ -72,7 +72,9 @@ HEADS: tuple[Head, ...] = (
         ("atomic", "navmesh_target", "navmesh_keep", "navmesh_cover"),
         "atomic: move along `motion`; navmesh_target: path to the opponent's last known "
         "position; navmesh_keep: go on along the previous path; navmesh_cover: path to "
-        "the nearest cover from the threat. Without a navmesh every value moves atomically.",
+        "the nearest cover from the threat (env.cover_from_threat). Requests count on time "
+        "slices only; a running path holds this head to navmesh_keep; with env.nsrl.navmesh "
+        "off the navmesh values are masked.",
     ),
     Head(
         "motion",

@@ -26,3 +26,11 @@ rewards:
   jitter: -0.02
   posture_spam: -0.05
   exposed_under_fire: -0.05
+nsrl:
+  navmesh: true               # path_type may choose navmesh paths; false masks them (pure RL)
+  shooting_rules: true        # in combat shots land in the confidence region; false: raw aim (pure RL)
+  navmesh_slice_steps: 10     # navmesh requests honoured every 10 decisions (1 s)
+  navmesh_time_limit_s: 30.0
+  navmesh_true_target: false  # path to the true position instead of the last known one
+  confidence_angle_deg: 1.5275  # arctan(40/1500), the paper's baseline angle
+  burst_gap_s: 0.25
