@@ -32,5 +32,5 @@ nsrl:
   navmesh_slice_steps: 10     # navmesh requests honoured every 10 decisions (1 s)
   navmesh_time_limit_s: 30.0
   navmesh_true_target: false  # path to the true position instead of the last known one
-  confidence_angle_deg: 1.5275  # arctan(40/1500), the paper's baseline angle
+  confidence_angle_deg: 1.527525442212927  # arctan(40/1500), the paper's baseline angle
   burst_gap_s: 0.25
