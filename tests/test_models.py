@@ -173,6 +173,20 @@ def test_teacher_forced_log_prob_equals_the_sampling_pass(small):
     torch.testing.assert_close(dist.head_log_prob(greedy), decoded_per_head, rtol=1e-5, atol=1e-5)
 
 
+def test_an_earlier_heads_value_changes_a_later_heads_distribution(small):
+    heads, features = _heads_and_inputs(small, 1)
+    masks = torch.ones(1, MASK_SIZE, dtype=torch.bool)
+    action = torch.zeros(1, NUM_HEADS, dtype=torch.long)
+    other = action.clone()
+    other[0, HEAD_INDEX["gun_yaw"]] = 5  # no rule looks at gun_yaw: only the embedding can carry it
+    logp, _ = heads.teacher_forced(features, masks, action)
+    logp_other, _ = heads.teacher_forced(features, masks, other)
+    later = HEAD_INDEX["posture"]
+    assert not torch.allclose(logp[0, later], logp_other[0, later])
+    first = HEAD_INDEX["fire"]
+    torch.testing.assert_close(logp[0, first], logp_other[0, first])  # and never a head before it
+
+
 def test_entropy_is_per_head_and_sums_to_the_total(small):
     heads, features = _heads_and_inputs(small, 300)
     with torch.no_grad():  # uniform heads: entropy is log(number of legal values)
@@ -198,6 +212,23 @@ def test_rolling_the_lidar_ring_rolls_the_conv_features(small):
     for shift in (1, 5, -7):
         rolled = encoder.conv_features(torch.roll(lidar, shift * encoder.total_stride, dims=-2))
         torch.testing.assert_close(rolled, torch.roll(features, shift, dims=-1), rtol=1e-5, atol=1e-6)
+
+
+def test_the_lidar_ring_has_no_seam(small):
+    torch.manual_seed(0)
+    encoder = LidarEncoder([4, 4, 4], 8)
+    first_conv = encoder.convs[0]
+    lidar = torch.rand(1, *LIDAR_SHAPE)
+    touched = lidar.clone()
+    touched[0, LIDAR_SHAPE[0] - 1] += 1.0  # ray 143 is ray 0's neighbour
+    out = first_conv(lidar.transpose(-1, -2))[0, :, 0]
+    out_touched = first_conv(touched.transpose(-1, -2))[0, :, 0]
+    assert not torch.allclose(out, out_touched)
+    # turning the ring by one stride of the first conv turns its output by one position
+    full = first_conv(lidar.transpose(-1, -2))
+    stride = first_conv.stride[0]
+    turned = first_conv(torch.roll(lidar, stride, dims=-2).transpose(-1, -2))
+    torch.testing.assert_close(turned, torch.roll(full, 1, dims=-1))
 
 
 # -- recurrent core -------------------------------------------------------
