@@ -1,0 +1,96 @@
+"""Who plays whom, and where: small pure functions of the league's state and a RNG.
+
+Nothing here trains or plays; the training loop asks, and learns from what it
+is given (the ghost-trainer split of ML-Agents).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+# Prioritised fictitious self-play weightings of the learner's win rate p
+# against an opponent (AlphaStar): "hard" favours opponents it loses to,
+# "variance" those it beats about half the time.
+PFSP_WEIGHTINGS = {
+    "hard": lambda p: (1.0 - p) ** 2,
+    "variance": lambda p: p * (1.0 - p),
+    "linear": lambda p: 1.0 - p,
+    "uniform": lambda p: np.ones_like(p),
+}
+NUM_REGIONS = 8
+
+
+@dataclass(frozen=True)
+class OpponentMix:
+    """Shares of the three opponent kinds; experiments set them."""
+
+    latest_self: float = 0.35  # mirror self-play against the current weights
+    snapshots: float = 0.45  # past snapshots, drawn by PFSP
+    bt: float = 0.2  # behaviour-tree levels, drawn by PFSP too
+    pfsp_weighting: str = "hard"
+
+    def __post_init__(self):
+        shares = (self.latest_self, self.snapshots, self.bt)
+        if min(shares) < 0 or sum(shares) <= 0:
+            raise ValueError(f"opponent mix {shares}: shares must be >= 0 and not all 0")
+        if self.pfsp_weighting not in PFSP_WEIGHTINGS:
+            raise ValueError(f"pfsp_weighting {self.pfsp_weighting!r}, expected one of {sorted(PFSP_WEIGHTINGS)}")
+
+
+def pfsp_probabilities(win_rates: Sequence[float], weighting: str = "hard") -> np.ndarray:
+    """Sampling probabilities of opponents from the learner's win rate against each."""
+    p = np.clip(np.asarray(win_rates, dtype=np.float64), 0.0, 1.0)
+    w = PFSP_WEIGHTINGS[weighting](p)
+    if w.sum() <= 0:  # the learner beats everyone: fall back to uniform
+        w = np.ones_like(p)
+    return w / w.sum()
+
+
+LATEST_SELF = "self"
+
+
+def choose_opponent(snapshots: Sequence[str], bt_levels: Sequence[str], win_rate: Mapping[str, float],
+                    mix: OpponentMix, rng: np.random.Generator) -> str:
+    """The opponent of the next match: LATEST_SELF, a snapshot or a BT level.
+
+    A kind with no candidate gives its share to the others."""
+    kinds = [("self", mix.latest_self, [LATEST_SELF]), ("snapshot", mix.snapshots, list(snapshots)),
+             ("bt", mix.bt, list(bt_levels))]
+    kinds = [(k, share, pool) for k, share, pool in kinds if pool and share > 0]
+    if not kinds:
+        return LATEST_SELF
+    shares = np.array([share for _, share, _ in kinds])
+    _, _, pool = kinds[rng.choice(len(kinds), p=shares / shares.sum())]
+    if len(pool) == 1:
+        return pool[0]
+    probs = pfsp_probabilities([win_rate.get(name, 0.5) for name in pool], mix.pfsp_weighting)
+    return pool[rng.choice(len(pool), p=probs)]
+
+
+def region_probabilities(win_rate_by_region: Sequence[float], mode: str = "hard") -> np.ndarray:
+    """Where to play next: "hard" draws regions where the learner wins least
+    more often ((1 - p)^2 with a floor so no region is starved); "uniform" all alike."""
+    p = np.asarray(win_rate_by_region, dtype=np.float64)
+    if p.shape != (NUM_REGIONS,):
+        raise ValueError(f"win rates for {p.shape} regions, expected {NUM_REGIONS}")
+    if mode == "uniform":
+        return np.full(NUM_REGIONS, 1.0 / NUM_REGIONS)
+    if mode != "hard":
+        raise ValueError(f"region curriculum {mode!r}, expected 'hard' or 'uniform'")
+    w = (1.0 - np.clip(p, 0.0, 1.0)) ** 2 + 0.05
+    return w / w.sum()
+
+
+def next_curriculum_level(levels: Sequence[str], current: str, eval_win_rate: float, eval_games: int,
+                          threshold: float, min_games: int) -> str:
+    """The BT level to train against next: one up once the win rate on
+    evaluation matches (never training episodes) passes the threshold."""
+    if current not in levels:
+        raise ValueError(f"curriculum level {current!r} is not one of {list(levels)}")
+    i = list(levels).index(current)
+    if eval_games >= min_games and eval_win_rate >= threshold and i + 1 < len(levels):
+        return levels[i + 1]
+    return current
