@@ -95,6 +95,7 @@ class ArenaConfig:
     decision_hz: float = 10.0
     physics_substeps: int = 4  # kinematics, collision and fire are resolved at decision_hz * substeps
     region: Optional[int] = None  # spawn region 0-7 of every reset; None draws one per reset
+    spawn_area: str = "region"  # "region": both spawn in one region (the paper); "map": anywhere (coverage runs)
     spawn_distance: tuple[float, float] = (30.0, 150.0)  # metres between the two spawn points
     view_fov_deg: float = 90.0  # horizontal view cone for seeing the opponent and the depth image
     depth_vfov_deg: float = 45.0
@@ -131,6 +132,7 @@ class ArenaConfig:
         for key in ("view_range", "depth_range", "lidar_range"):
             need(getattr(self, key) > 0, key, "> 0 metres")
         need(self.render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'")
+        need(self.spawn_area in ("region", "map"), "spawn_area", "'region' or 'map'")
         need(self.rifle.magazine >= 1, "rifle.magazine", ">= 1")
         need(self.rifle.rounds_per_minute > 0, "rifle.rounds_per_minute", "> 0")
         need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,

@@ -1248,7 +1248,10 @@ class ArenaCore:
         self._observe()
 
     def _spawn_pair(self, rng: np.random.Generator, region: int):
-        x0r, y0r, x1r, y1r = self.regions[region]
+        if self.config.spawn_area == "map":
+            x0r, y0r, x1r, y1r = 0.0, 0.0, self.map.width, self.map.height
+        else:
+            x0r, y0r, x1r, y1r = self.regions[region]
         lo, hi = self.config.spawn_distance
         m, cs = self.map, self.cell_size
         for _ in range(4000):

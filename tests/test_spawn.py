@@ -48,3 +48,16 @@ def test_a_region_without_cover_says_so():
     env = parallel_env(arena_map=flat_map(width=400.0, height=200.0))
     with pytest.raises(RuntimeError, match="no spawn pair .* region 3"):
         env.reset(seed=0, options={"region": 3})
+
+
+def test_spawn_area_map_spawns_anywhere_on_the_map():
+    env = parallel_env(spawn_area="map", max_steps=10)
+    xs = []
+    for seed in range(40):
+        env.reset(seed=seed)
+        (ax, ay, _), (bx, by, _) = env.core.positions()
+        assert 30.0 <= math.hypot(bx - ax, by - ay) <= 150.0
+        assert env.core._mutually_hidden(ax, ay, bx, by)
+        xs += [ax, bx]
+    # both halves and the far ends of the map get spawns
+    assert min(xs) < 250 and max(xs) > 750

@@ -9,6 +9,7 @@ decision_hz: 10.0
 physics_substeps: 4
 region: null              # null draws a spawn region per match
 spawn_distance: [30.0, 150.0]
+spawn_area: region       # "map" spawns anywhere on the map (coverage runs)
 view_fov_deg: 90.0
 depth_vfov_deg: 45.0
 view_range: 300.0
