@@ -482,7 +482,7 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
     st[a, S_SHOTS_TOTAL] += 1
     st[a, S_LAST_SHOT_T] = t
     st[a, S_FIRED_STEP] = 1.0
-    if st[b, S_VISIBLE] == 0:
+    if st[a, S_VISIBLE] == 0:  # a fires without seeing b
         st[a, S_BLIND_SHOTS_STEP] += 1
     return ri + RAND_PER_SHOT
 

@@ -82,10 +82,12 @@ def test_weights_come_from_config():
 
 def test_firing_with_nobody_in_view_costs_blind_fire():
     env = scenario(flat_map())
-    env.core.place(0, 20.0, 40.0, yaw=math.pi)
-    env.core.place(1, 80.0, 40.0)
-    _, _, _, _, infos = step(env, act(fire=1))
+    env.core.place(0, 20.0, 40.0, yaw=math.pi)  # facing away: player_0 does not see player_1 ...
+    env.core.place(1, 80.0, 40.0, yaw=math.pi)  # ... who sees it
+    assert env.core.state[1, sim.S_VISIBLE] == 1.0 and env.core.state[0, sim.S_VISIBLE] == 0.0
+    _, _, _, _, infos = step(env, act(fire=1), act(fire=1))
     assert infos["player_0"]["reward_terms"][TERM["blind_fire"]] == env.config.rewards.blind_fire
+    assert infos["player_1"]["reward_terms"][TERM["blind_fire"]] == 0.0
 
 
 def test_posture_spam_and_jitter_are_penalised():
