@@ -160,10 +160,10 @@ class ArenaParallelEnv(ParallelEnv):
 
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
         c = self.core
-        # Copies: a caller keeping an observation must not see it change on the next step.
-        return {agent: {"basic": c.basic[i].copy(), "opponent": c.opponent[i].copy(), "env": c.env[i].copy(),
-                        "depth": c.depth[i].copy(), "lidar": c.lidar[i].copy(), "head_masks": c.masks[i].copy()}
-                for i, agent in enumerate(self.agents)}
+        # Fresh arrays: a caller keeping an observation must not see it change on the next step.
+        parts = {"basic": c.basic.copy(), "opponent": c.opponent.copy(), "env": c.env.copy(),
+                 "depth": c.depth.copy(), "lidar": c.lidar.copy(), "head_masks": c.masks.copy()}
+        return {agent: {key: value[i] for key, value in parts.items()} for i, agent in enumerate(self.agents)}
 
     def _info(self, i: int) -> dict[str, Any]:
         """Per-step facts for measurement, as fixed-shape numbers (TorchRL turns
