@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import sqlite3
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -104,6 +105,18 @@ class LeagueStore:
     def close(self) -> None:
         self._db.close()
 
+    @contextmanager
+    def _transaction(self):
+        """One atomic write. The connection is in autocommit mode (so reads
+        never hold a lock), hence the explicit BEGIN."""
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        self._db.execute("COMMIT")
+
     def __enter__(self) -> "LeagueStore":
         return self
 
@@ -124,7 +137,7 @@ class LeagueStore:
             if existing.kind == kind and existing.anchored_rating == anchored_rating and kind in ("bt", "random"):
                 return existing
             raise ValueError(f"player {name!r} is already registered (as {existing.kind}); players are never altered")
-        with self._db:
+        with self._transaction():
             self._db.execute(
                 "INSERT INTO players (name, kind, frames, parent, path, anchored_rating, rating, created, meta) "
                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -156,8 +169,10 @@ class LeagueStore:
         for name, rec in ((player_a, a), (player_b, b)):
             if rec is None:
                 raise ValueError(f"match names unknown player {name!r}; register it with add_player first")
-        ra, rb = online_update(a.rating, b.rating, score_a, self.k_factor, a.anchored, b.anchored)
-        with self._db:
+        with self._transaction():
+            # ratings read inside the write lock: no other writer moves them in between
+            a, b = self.player(player_a), self.player(player_b)
+            ra, rb = online_update(a.rating, b.rating, score_a, self.k_factor, a.anchored, b.anchored)
             cur = self._db.execute(
                 "INSERT INTO matches (player_a, player_b, side_a, region, score_a, length, frames, seed, purpose, "
                 "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -185,7 +200,7 @@ class LeagueStore:
         return default if row is None else json.loads(row[0])
 
     def set_state(self, key: str, value: Any) -> None:
-        with self._db:
+        with self._transaction():
             self._db.execute("INSERT INTO state (key, value) VALUES (?, ?) "
                              "ON CONFLICT(key) DO UPDATE SET value = excluded.value", (key, json.dumps(value)))
 
