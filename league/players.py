@@ -1,0 +1,89 @@
+"""Players: whatever drives one side of a match, behind one protocol.
+
+A player acts from its own observation only: ``act(observation)`` returns
+the nine heads (int64, ``envs.spaces.HEAD_NAMES`` order) and ``reset(seed)``
+starts a match, after which everything the player does follows from the seed
+and the observations. The match runner, evaluation and the league build
+players through factories (no-argument callables), so a run can make fresh
+ones wherever it plays.
+
+    make_player_factory("random")     RandomPlayer
+    make_player_factory("bt_hard")    BTPlayer of a level in conf/bt/
+    make_player_factory("policy:PATH")  a policy checkpoint: the place where
+                                        the policy issue plugs in (not yet)
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from envs.actions import random_legal_actions
+from league.bt import LEVEL_NAMES, BTLevel, ExpertTree, load_level
+
+
+@runtime_checkable
+class Player(Protocol):
+    """One side of a match. A player may also carry a ``name`` for the match
+    records (the runner falls back to its class name)."""
+
+    def reset(self, seed: int | None) -> None:
+        """Start a match; all the player's randomness comes from seed."""
+
+    def act(self, observation: dict) -> np.ndarray:
+        """The nine heads for this observation (one agent's dict of envs.spaces.OBSERVATION_KEYS)."""
+
+
+PlayerFactory = Callable[[], Player]
+
+
+class RandomPlayer:
+    """Uniformly random legal values of every head (``envs.actions.random_legal_actions``)."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, observation: dict) -> np.ndarray:
+        return random_legal_actions(self.rng, observation["head_masks"][None])[0]
+
+
+class BTPlayer:
+    """A behaviour tree of one level (``league.bt``) as a player."""
+
+    def __init__(self, level: BTLevel | str, decision_hz: float = 10.0):
+        self.level = load_level(level) if isinstance(level, str) else level
+        self.name = self.level.name
+        self.tree = ExpertTree(self.level, decision_hz)
+
+    def reset(self, seed: int | None) -> None:
+        self.tree.reset(seed)
+
+    def act(self, observation: dict) -> np.ndarray:
+        return self.tree.tick(observation)
+
+    @property
+    def active_branch(self) -> str:
+        """The tree's top-level choice on the last tick (e.g. "Chase")."""
+        return self.tree.active_branch
+
+
+def make_player_factory(spec: str) -> PlayerFactory:
+    """A factory of players from a name: ``random``, a BT level (``bt_easy``, ...)
+    or ``policy:<checkpoint>``."""
+    if spec == "random":
+        return RandomPlayer
+    if spec.startswith("policy:"):
+        # Policy checkpoints plug in here: a class with the Player protocol that loads
+        # the checkpoint once and keeps its recurrent state per match (reset -> zeros).
+        raise NotImplementedError(f"{spec!r}: policy players arrive with the policy issue (models/)")
+    if spec in LEVEL_NAMES or spec.endswith(".yaml"):
+        level = load_level(spec)
+        return lambda: BTPlayer(level)
+    raise ValueError(f"unknown player {spec!r}; expected 'random', one of {list(LEVEL_NAMES)}, a level .yaml "
+                     f"file or 'policy:<checkpoint>'")
