@@ -81,6 +81,7 @@ class NsrlConfig:
     navmesh_true_target: bool = False  # path to the opponent's true position, not its last known one
     confidence_angle_deg: float = math.degrees(math.atan(40.0 / 1500.0))  # the paper's baseline angle
     burst_gap_s: float = 0.25  # a shot this soon after the previous one lands within r/3 of it
+    engage_angle_deg: float = 15.0  # the rule takes a shot only when the barrel points this close to the target
 
 
 @dataclass
@@ -142,6 +143,7 @@ class ArenaConfig:
         need(self.nsrl.navmesh_time_limit_s > 0, "nsrl.navmesh_time_limit_s", "> 0")
         need(0 < self.nsrl.confidence_angle_deg < 45, "nsrl.confidence_angle_deg", "in (0, 45) degrees")
         need(self.nsrl.burst_gap_s >= 0, "nsrl.burst_gap_s", ">= 0")
+        need(0 < self.nsrl.engage_angle_deg <= 180, "nsrl.engage_angle_deg", "in (0, 180] degrees")
         return self
 
 

@@ -50,7 +50,8 @@ class ArenaParallelEnv(ParallelEnv):
     order. Observations: a dict of ``envs.spaces.OBSERVATION_KEYS``; the legal
     values of every head are ``head_masks``. ``reset(options={"region": k})``
     spawns in region k (0-7); ``options={"spawn": [(x0, y0), (x1, y1)]}`` puts
-    the agents at given points (scenarios such as a shooting range).
+    the agents at given points, facing a random way or, as (x, y, yaw), a given
+    one (scenarios such as a shooting range).
     """
 
     metadata = {"name": "arena_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
@@ -87,8 +88,9 @@ class ArenaParallelEnv(ParallelEnv):
             raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
         if spawn is not None:
             spawn = np.asarray(spawn, dtype=np.float64)
-            if spawn.shape != (NUM_AGENTS, 2) or not np.isfinite(spawn).all():
-                raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres")
+            if spawn.shape not in ((NUM_AGENTS, 2), (NUM_AGENTS, 3)) or not np.isfinite(spawn).all():
+                raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres, "
+                                 f"or (x, y, yaw) with yaw in radians")
         self.core.reset(self._np_random, None if region is None else int(region), spawn)
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i) for i, a in enumerate(self.agents)}

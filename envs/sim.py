@@ -40,8 +40,10 @@ NUM_AGENTS = 2
  # the nearest cover from the last known threat (from the env observation)
  S_COVER_X, S_COVER_Y, S_COVER_FOUND,
  # shooting rules: time and angular offset (yaw, pitch) of the last rule-placed shot
- S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH) = range(73)
-NUM_STATE = 73
+ S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH,
+ # decisions in a row that a running path made no progress
+ S_NAV_STALL) = range(74)
+NUM_STATE = 74
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -82,8 +84,9 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_RELOAD_S, P_RANGE, P_SPREAD, P_SPREAD_SPEED, P_SPREAD_CROUCH, P_SPREAD_PRONE, P_SPREAD_ADS,
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_CELL, P_MAX_TOP, P_TIMEOUT_S,
- P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET) = range(49)
-NUM_PARAMS = 49
+ P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET,
+ P_ENGAGE_ANGLE) = range(50)
+NUM_PARAMS = 50
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -380,6 +383,22 @@ AIM_PRIORITY = (PART_TORSO, PART_HEAD, PART_LEGS)
 
 
 @njit(cache=True)
+def _barrel_on_target(st, a, prm, parts_b, ox, oy, oz):
+    """The barrel (with recoil) points within the engage angle of the target's
+    torso: the rule places shots the policy aimed, it does not aim for it."""
+    yaw = st[a, S_YAW] + st[a, S_RECOIL_YAW]
+    pitch = st[a, S_PITCH] + st[a, S_RECOIL_PITCH]
+    bx, by, bz = math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)
+    tx = parts_b[PART_TORSO, 0] - ox
+    ty = parts_b[PART_TORSO, 1] - oy
+    tz = 0.5 * (parts_b[PART_TORSO, 2] + parts_b[PART_TORSO, 3]) - oz
+    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if norm < 1e-6:
+        return True
+    return (bx * tx + by * ty + bz * tz) / norm >= math.cos(prm[P_ENGAGE_ANGLE])
+
+
+@njit(cache=True)
 def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
     """NSRL shooting rule: the direction of a shot at the most visible body part.
 
@@ -425,7 +444,7 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
     """Fire one round from a at b. Returns the next random index."""
     ox, oy, oz = eye_position(st, a)
     t = world[W_TIME]
-    if prm[P_RULES] > 0 and st[a, S_VISIBLE] > 0:
+    if prm[P_RULES] > 0 and st[a, S_VISIBLE] > 0 and _barrel_on_target(st, a, prm, parts_b, ox, oy, oz):
         yaw, pitch = _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, rand[ri], rand[ri + 1])
     else:
         s = st[a, S_SPREAD] * math.pi / 180.0
@@ -487,6 +506,10 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
     return ri + RAND_PER_SHOT
 
 
+NAV_CORNER_REACH = 0.3  # metres
+NAV_STALL_STEPS = 10  # a path that made no progress for this many decisions ends
+
+
 @njit(cache=True)
 def _steer_along_path(st, a, path, dt):
     """Velocity toward the path's next corner; corners reached are passed, the
@@ -500,7 +523,8 @@ def _steer_along_path(st, a, path, dt):
             return
         dx, dy = path[i, 0] - st[a, S_X], path[i, 1] - st[a, S_Y]
         d = math.sqrt(dx * dx + dy * dy)
-        if d > 0.05:
+        # a corner counts as reached within a collision cell's reach: the grid may keep the agent off it
+        if d > (0.05 if i == int(st[a, S_NAV_N]) - 1 else NAV_CORNER_REACH):
             break
         st[a, S_NAV_I] = i + 1
     # arrive exactly rather than overshoot the corner
@@ -761,7 +785,6 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
     maxh = prm[P_MAX_HEALTH]
     visible = st[a, S_VISIBLE] > 0
     O[O_VISIBLE] = st[a, S_VISIBLE]
-    O[O_IN_FOV] = st[a, S_IN_FOV]
     bdx, bdy, bdz = st[b, S_X] - x, st[b, S_Y] - y, st[b, S_Z] - z
     dist = math.sqrt(bdx * bdx + bdy * bdy)
     crosshair = 0.0
@@ -836,6 +859,8 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
         if rx0 <= kx <= rx1 and ry0 <= ky <= ry1:
             O[O_SAME_REGION] = 1.0
     O[O_KNOWN_AGE] = _age(t, known_t, 30.0)
+    if known and abs(_wrap(math.atan2(ky - y, kx - x) - yaw)) <= 0.5 * prm[P_FOV]:
+        O[O_IN_FOV] = 1.0
     for i in range(TRACK_LEN):
         if track[a, i, 2] > NEVER / 2:
             f, l = _local(yaw, track[a, i, 0] - x, track[a, i, 1] - y)
@@ -1202,13 +1227,14 @@ class ArenaCore:
         p[P_SLICE], p[P_NAV_LIMIT] = ns.navmesh_slice_steps, ns.navmesh_time_limit_s
         p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
         p[P_TRUE_TARGET] = float(ns.navmesh_true_target)
+        p[P_ENGAGE_ANGLE] = math.radians(ns.engage_angle_deg)
         return p
 
     # -- episode ---------------------------------------------------------------
 
     def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None) -> None:
         """Spawn both agents in one region, out of each other's sight; or, for a
-        scenario, at ``spawn = ((x0, y0), (x1, y1))`` as given."""
+        scenario, at ``spawn = ((x0, y0), (x1, y1))`` (or with a third value, yaw) as given."""
         self.rng = rng
         if region is None:
             region = int(rng.integers(len(self.regions)))
@@ -1227,17 +1253,21 @@ class ArenaCore:
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER
+        yaws = rng.uniform(-math.pi, math.pi, NUM_AGENTS)
         if spawn is None:
             (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
         else:
-            (x0, y0), (x1, y1) = spawn
-            for x, y in spawn:
-                if _blocked_at(self.map.blocked, self.cell_size, x, y):
-                    raise ValueError(f"reset: spawn point ({x:g}, {y:g}) is inside an obstacle or off the walkable map")
+            for point in spawn:
+                if _blocked_at(self.map.blocked, self.cell_size, point[0], point[1]):
+                    raise ValueError(f"reset: spawn point ({point[0]:g}, {point[1]:g}) is inside an obstacle or off "
+                                     f"the walkable map")
+            (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
+            if len(spawn[0]) == 3:
+                yaws = np.array([spawn[0][2], spawn[1][2]])
         for a, (x, y) in enumerate(((x0, y0), (x1, y1))):
             st[a, S_X], st[a, S_Y] = x, y
             st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)
-            st[a, S_YAW] = rng.uniform(-math.pi, math.pi)
+            st[a, S_YAW] = yaws[a]
             st[a, S_SPREAD] = self.config.rifle.spread_deg
         st[:, S_DIST_PREV] = math.hypot(x1 - x0, y1 - y0)
         self.prev_action[:] = sp.NOOP_ACTION
@@ -1326,15 +1356,18 @@ class ArenaCore:
         on_slice = self.step_count % ns.navmesh_slice_steps == 0
         for a in range(NUM_AGENTS):
             if st[a, S_NAV_RUNNING] > 0:
-                if st[a, S_VISIBLE] > 0 or t - st[a, S_NAV_T0] >= ns.navmesh_time_limit_s:
-                    st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, or the path took too long
+                moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
+                st[a, S_NAV_STALL] = 0.0 if moved else st[a, S_NAV_STALL] + 1
+                if (st[a, S_VISIBLE] > 0 or t - st[a, S_NAV_T0] >= ns.navmesh_time_limit_s
+                        or st[a, S_NAV_STALL] >= NAV_STALL_STEPS):
+                    st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, the path took too long, or it is stuck
                 continue
             request = actions[a, sp.H_PATH_TYPE]
             if not on_slice or request == sp.PATH_ATOMIC:
                 continue
             if request == sp.PATH_NAVMESH_KEEP:
                 if st[a, S_NAV_I] < st[a, S_NAV_N]:
-                    st[a, S_NAV_RUNNING], st[a, S_NAV_T0] = 1.0, t
+                    st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
                 continue
             goal = self._navmesh_goal(a, request)
             path = None if goal is None else self.navmesh.find_path(st[a, [S_X, S_Y]], goal)
@@ -1343,7 +1376,7 @@ class ArenaCore:
             n = min(len(path), MAX_PATH_CORNERS)
             self.nav_path[a, :n] = path[:n]
             st[a, S_NAV_N], st[a, S_NAV_I] = n, 1
-            st[a, S_NAV_RUNNING], st[a, S_NAV_T0] = 1.0, t
+            st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
 
     def _navmesh_goal(self, a: int, request: int):
         st = self.state

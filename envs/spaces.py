@@ -205,7 +205,7 @@ BASIC = SlotTable("basic", 124, [
 
 OPPONENT = SlotTable("opponent", 99, [
     Slot("visible", 1, "the opponent is in view and in line of sight"),
-    Slot("in_fov", 1, "the opponent is inside the view cone (seen or not)"),
+    Slot("in_fov", 1, "the opponent's last known position lies inside the view cone"),
     Slot("part_visible", 3, "line of sight to head, torso, legs (only while in view)"),
     Slot("part_aim_error", 6, "yaw, pitch error from the barrel to head, torso, legs / 10 degrees (when visible)"),
     Slot("part_distance", 3, "distance to head, torso, legs / 300 m (when visible)"),

@@ -33,7 +33,9 @@ def flat_map(obstacles: list[list[float]] = (), width: float = 100.0, height: fl
 def scenario(arena_map: ArenaMap, **overrides):
     """A reset env on a hand-made map; place agents with env.core.place."""
     env = parallel_env(arena_map=arena_map, **overrides)
-    env.reset(seed=0, options={"region": 0, "spawn": [(2.0, 2.0), (arena_map.width - 2.0, arena_map.height - 2.0)]})
+    # in far corners, facing away from each other: nobody has seen anybody yet
+    corners = [(2.0, 2.0, -0.75 * math.pi), (arena_map.width - 2.0, arena_map.height - 2.0, 0.25 * math.pi)]
+    env.reset(seed=0, options={"region": 0, "spawn": corners})
     return env
 
 

@@ -215,3 +215,19 @@ def test_with_the_navmesh_off_its_values_are_masked():
 def test_mesh_keeps_its_clearance_from_every_obstacle(mesh, default_map):
     grown = shapely.union_all([p.buffer(NAVMESH_CLEARANCE - 0.05) for p in default_map.obstacle_footprints()])
     assert mesh.walkable_polygon().intersection(grown).area < 1e-6
+
+
+def test_a_path_that_makes_no_progress_ends_after_a_second():
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]))
+    env.core.place(0, 48.5, 40.0)  # just short of the wall
+    env.core.place(1, 10.0, 10.0)
+    st = env.core.state
+    # a path straight through the wall, as a broken mesh might give
+    env.core.nav_path[0, :2] = [(48.5, 40.0), (55.0, 40.0)]
+    st[0, sim.S_NAV_N], st[0, sim.S_NAV_I], st[0, sim.S_NAV_RUNNING] = 2, 1, 1.0
+    st[0, sim.S_NAV_T0] = env.core.world[sim.W_TIME]
+    for i in range(30):
+        step(env, act(path_type=sp.PATH_NAVMESH_KEEP))
+        if st[0, sim.S_NAV_RUNNING] == 0:
+            break
+    assert st[0, sim.S_NAV_RUNNING] == 0 and i <= 3 + sim.NAV_STALL_STEPS

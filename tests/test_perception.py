@@ -69,7 +69,8 @@ def test_opponent_behind_a_wall_is_not_visible_and_in_the_open_is():
     env.core.place(1, 60.0, 40.0)
     env.core.place(0, 40.0, 40.0, yaw=0.0)
     opp = env.core.opponent[0]
-    assert opp[sp.OPPONENT.offset("visible")] == 0.0 and opp[sp.OPPONENT.offset("in_fov")] == 1.0
+    # hidden and never seen: nothing gives its direction away
+    assert opp[sp.OPPONENT.offset("visible")] == 0.0 and opp[sp.OPPONENT.offset("in_fov")] == 0.0
     env.core.place(1, 60.0, 55.0)
     env.core.place(0, 40.0, 40.0, yaw=math.atan2(15, 20))
     opp = env.core.opponent[0]

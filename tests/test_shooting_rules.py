@@ -102,3 +102,14 @@ def test_with_the_rule_off_the_barrel_stays_where_heads_and_recoil_put_it():
     face(env, 0, 1)
     step(env, act(fire=1, gun_yaw=left))
     assert abs(env.core.state[0, sim.S_YAW]) < math.radians(0.5)
+
+
+def test_the_rule_only_takes_shots_the_barrel_points_near_the_target():
+    env = scenario(flat_map())
+    env.core.place(0, 40.0, 40.0, yaw=math.radians(40.0))  # the target is in view, 40 degrees off the barrel
+    env.core.place(1, 60.0, 40.0, yaw=math.pi)
+    assert env.core.state[0, sim.S_VISIBLE] == 1.0
+    yaw0 = env.core.state[0, sim.S_YAW]
+    _, _, _, _, infos = step(env, act(fire=1))
+    assert infos["player_0"]["hits"].sum() == 0
+    assert env.core.state[0, sim.S_YAW] == pytest.approx(yaw0)  # the barrel was not pulled onto the target

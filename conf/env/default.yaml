@@ -35,3 +35,4 @@ nsrl:
   navmesh_true_target: false  # path to the true position instead of the last known one
   confidence_angle_deg: 1.527525442212927  # arctan(40/1500), the paper's baseline angle
   burst_gap_s: 0.25
+  engage_angle_deg: 15.0      # the rule takes a shot only when the barrel points this close to the target
