@@ -1,0 +1,32 @@
+# The training program: python -m league.run [+experiment=NAME] [scale=smoke] [GROUP=OPTION] [KEY=VALUE]
+#
+# Schema: league.train.config.TrainConfig (registered as train_schema): a misspelt key or a
+# value of the wrong type stops the run at start, naming the key.
+#
+# Override order, later wins:
+#   train_schema < the groups below < this file < scale (conf/scale/) < +experiment (appended last)
+#   < command line.
+# Experiments (conf/experiment/) change groups with `override /GROUP: OPTION` and set what the
+# run is about; sizes belong to the groups and to scale, so `scale=smoke` shrinks any experiment.
+defaults:
+  - train_schema
+  - env: default         # envs.config.ArenaConfig
+  - model: default       # models.config.ModelConfig
+  - algo: ppo            # league.train.config.AlgoConfig
+  - collector: default   # league.train.config.CollectorConfig
+  - league: mirror       # league.train.config.LeagueConfig
+  - logger: default      # league.train.config.LoggerConfig
+  - _self_
+  - scale: full          # full (the sizes above) or smoke (a run of under 2 minutes)
+
+experiment: default
+seed: 0
+device: cpu        # the learner's device: cpu, cuda or cuda:N; collection stays on the CPU
+threads: 1         # torch threads of the learner process (0: one per CPU core); see TrainConfig.threads
+resume: null       # a run directory to continue
+
+hydra:
+  run:
+    dir: ${resume_or:${resume},outputs/${experiment}/${now:%Y-%m-%d_%H-%M-%S}}
+  job:
+    chdir: false

@@ -1,0 +1,3 @@
+# @package _global_
+# The sizes of the groups and the experiment, unchanged.
+scale: full

@@ -1,0 +1,16 @@
+# @package _global_
+# Any experiment in under 2 minutes on 2 cores: the same arena rules, opponents and network,
+# short matches, small batches, a handful of updates; a checkpoint every 15 seconds.
+scale: smoke
+env:
+  max_steps: 200
+collector:
+  workers: 1
+  lanes: 4
+  steps_per_batch: 64
+  total_frames: 2560
+algo:
+  minibatch_size: 256
+logger:
+  console_every: 1
+  checkpoint_seconds: 15

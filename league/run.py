@@ -1,0 +1,94 @@
+"""The training program: ``python -m league.run [+experiment=NAME] [scale=smoke] [group=option] [key=value]``.
+
+Hydra composes ``conf/config.yaml`` (schema ``league.train.config.TrainConfig``)
+and runs in the run directory ``outputs/<experiment>/<date>_<time>``: it holds
+``config.yaml`` (the resolved config), ``tensorboard/``, ``checkpoints/`` and
+what the league writes. ``resume=RUN_DIR`` continues that run with its own
+``config.yaml``; overrides on a resume command line must agree with it.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from league.train.config import ConfigError, TrainConfig, register_schema, to_train_config
+
+log = logging.getLogger("league.run")
+CONFIG_FILE = "config.yaml"
+
+register_schema()
+# hydra.run.dir: the run to resume, else a fresh directory (conf/config.yaml).
+OmegaConf.register_new_resolver("resume_or", lambda resume, fresh: resume if resume else fresh, replace=True)
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
+    keys = sorted(set(a) | set(b))
+    out = []
+    for key in keys:
+        if isinstance(a.get(key), dict) and isinstance(b.get(key), dict):
+            out += _differences(a[key], b[key], f"{prefix}{key}.")
+        elif a.get(key) != b.get(key):
+            out.append(f"{prefix}{key}: run has {b.get(key)!r}, command line gives {a.get(key)!r}")
+    return out
+
+
+def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
+    """The checked config of this run: the composed one, or on resume the run's saved one."""
+    config = to_train_config(cfg)
+    saved_file = run_dir / CONFIG_FILE
+    if config.resume is None:
+        saved_file.write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+        return config
+    if not saved_file.is_file():
+        raise ConfigError(f"resume={config.resume!r}: {saved_file} not found; is it a run directory?")
+    saved = to_train_config(OmegaConf.load(saved_file))
+    saved.resume = config.resume
+    overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
+    if overrides:
+        given = OmegaConf.to_container(OmegaConf.structured(config))
+        differences = _differences(given, OmegaConf.to_container(OmegaConf.structured(saved)))
+        if differences:
+            raise ConfigError("resume continues a run with its own config; these overrides would change it: "
+                              + "; ".join(differences))
+    return saved
+
+
+def _stop_after_this_update(stop: threading.Event):
+    """SIGTERM and a first Ctrl-C end the run after the update in progress; a second Ctrl-C at once."""
+
+    def handler(signum, frame):
+        if stop.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        log.warning("signal %d: stopping after this update (Ctrl-C again to stop at once)", signum)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    from league.train.loop import train  # after hydra has parsed the command line: torch takes a while
+
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        config = run_config(cfg, run_dir)
+    except ConfigError as err:
+        log.error("config error: %s", err)
+        sys.exit(2)
+    stop = threading.Event()
+    _stop_after_this_update(stop)
+    log.info("run %s: experiment %s, scale %s", run_dir, config.experiment, config.scale)
+    train(config, run_dir, resume=config.resume is not None, stop=stop)
+
+
+if __name__ == "__main__":
+    main()

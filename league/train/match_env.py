@@ -1,0 +1,198 @@
+"""Training matches as one batched TorchRL env, seen from the learner's seat.
+
+``MatchEnv`` runs ``lanes`` arena matches side by side (batch size
+``[lanes]``), each an ``envs.parallel_env`` of its own, and groups the two
+combatants of a match as ``"player"`` with two **seats**:
+
+* seat 0 is always the learner. It takes spawn slot ``player_0`` and
+  ``player_1`` in turn, match after match (and lane against lane), so the
+  policy never learns one side of the spawn only;
+* seat 1 is the opponent of the match, chosen by the env's
+  :class:`~league.train.opponents.OpponentSource` when the match starts. A
+  :class:`~league.train.opponents.Player` opponent acts inside this env from
+  its own observation (the action the policy wrote for seat 1 is ignored); in
+  mirror self-play the policy's seat-1 action is played and both seats are
+  the learner.
+
+``("player", "learner")`` marks the seats whose transitions train the
+learner. The policy reads the same keys as over ``PettingZooWrapper``
+(``("player", "observation", part)``, ``("player", "action")``), so
+``models.policy`` works unchanged.
+
+A match ends when one side dies or at the arena's timeout: both are outcomes
+of the game (a timeout is a draw with its own reward, and the time left is
+observed), so both set ``terminated``; nothing is ``truncated``.
+
+Per match the env also reports, for logging and the league: the opponent's
+kind and id, the spawn region, the learner's slot, the reset seed, the match length and, at
+the match's last step, the learner's ``outcome`` (1 won, 0 draw, -1 lost);
+per seat, the running totals of return, each reward term, rounds fired, hits
+and navmesh path choices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Categorical, Composite, MultiCategorical, Unbounded
+from torchrl.envs import EnvBase
+
+from envs import AGENTS, ArenaConfig, parallel_env
+from envs import spaces as sp
+from envs.sim import REWARD_TERMS
+from league.train.opponents import MIRROR, Matchup, OpponentSource, act_all
+
+SEATS = 2  # seat 0: the learner; seat 1: its opponent
+LEARNER, OPPONENT = 0, 1
+# path_type value -> whether it asks for a navmesh path.
+_IS_NAVMESH = np.isin(np.arange(sp.HEADS[sp.H_PATH_TYPE].size),
+                      [sp.PATH_NAVMESH_TARGET, sp.PATH_NAVMESH_KEEP, sp.PATH_NAVMESH_COVER])
+# Per-seat running totals of a match: name -> width.
+SEAT_TOTALS = {"episode_return": 1, "episode_terms": len(REWARD_TERMS), "episode_shots": 1, "episode_hits": 1,
+               "episode_navmesh": 1}
+# Per-match facts at the root: int64 [lanes, 1] each.
+MATCH_FACTS = ("opponent_kind", "opponent_id", "region", "learner_slot", "seed", "match_steps", "outcome")
+_PARTS = ("basic", "opponent", "env", "depth", "lidar")
+_SHAPES = {"basic": (sp.BASIC.size,), "opponent": (sp.OPPONENT.size,), "env": (sp.ENV.size,),
+           "depth": sp.DEPTH_SHAPE, "lidar": sp.LIDAR_SHAPE}
+
+
+@dataclass
+class _Lane:
+    """One match slot of the env."""
+
+    arena: object  # envs.ArenaParallelEnv
+    matchup: Matchup | None = None
+    slot: int = 0  # the learner's agent index in this match
+    matches: int = 0  # matches started in this lane
+    observations: dict = field(default_factory=dict)  # agent name -> last observation dict
+    region: int = 0
+    seed: int = 0  # the arena's reset seed of this match
+    steps: int = 0
+    outcome: int = 0
+
+    def agent(self, seat: int) -> str:
+        return AGENTS[self.slot if seat == LEARNER else 1 - self.slot]
+
+
+class MatchEnv(EnvBase):
+    """``lanes`` training matches with the learner in seat 0 (see the module doc)."""
+
+    def __init__(self, arena: ArenaConfig, lanes: int, opponents: OpponentSource, seed: int = 0):
+        super().__init__(batch_size=torch.Size([lanes]), device="cpu")
+        self.opponents = opponents
+        self.lanes = [_Lane(parallel_env(config=arena)) for _ in range(lanes)]
+        self.rng = np.random.default_rng(seed)
+        # Running totals of each lane's match: SEAT_TOTALS name -> [lanes, SEATS, width].
+        self.totals = {name: np.zeros((lanes, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
+        self._make_specs(lanes)
+
+    def _make_specs(self, n: int) -> None:
+        group = (n, SEATS)
+        parts = {p: Unbounded(shape=(*group, *_SHAPES[p])) for p in _PARTS}
+        parts[sp.OBSERVATION_KEYS[-1]] = Binary(n=sp.MASK_SIZE, shape=(*group, sp.MASK_SIZE), dtype=torch.int8)
+        seat = {"observation": Composite(parts, shape=group),
+                "learner": Categorical(2, shape=(*group, 1), dtype=torch.bool)}
+        seat |= {name: Unbounded(shape=(*group, width)) for name, width in SEAT_TOTALS.items()}
+        facts = {name: Unbounded(shape=(n, 1), dtype=torch.int64) for name in MATCH_FACTS}
+        self.observation_spec = Composite(player=Composite(seat, shape=group), **facts, shape=(n,))
+        self.action_spec = Composite(
+            player=Composite(action=MultiCategorical(nvec=list(sp.HEAD_SIZES), shape=(*group, sp.NUM_HEADS),
+                                                     dtype=torch.int64), shape=group), shape=(n,))
+        self.reward_spec = Composite(player=Composite(reward=Unbounded(shape=(*group, 1)), shape=group), shape=(n,))
+        flag = Categorical(2, shape=(n, 1), dtype=torch.bool)
+        self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(n,))
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    # -- matches ------------------------------------------------------------
+
+    def _start_match(self, index: int) -> None:
+        lane = self.lanes[index]
+        lane.matchup = self.opponents(index, self.rng)
+        lane.slot = (index + lane.matches) % 2
+        lane.matches += 1
+        lane.seed = int(self.rng.integers(2 ** 31 - 1))
+        if lane.matchup.player is not None:
+            lane.matchup.player.reset(lane.seed + 1)
+        options = None if lane.matchup.region is None else {"region": lane.matchup.region}
+        lane.observations, infos = lane.arena.reset(seed=lane.seed, options=options)
+        lane.region = int(infos[AGENTS[0]]["region"])
+        for totals in self.totals.values():
+            totals[index] = 0.0
+        lane.steps = 0
+        lane.outcome = 0
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        for index in range(len(self.lanes)):
+            if reset is None or reset[index].any():
+                self._start_match(index)
+        return self._output(done=np.zeros(len(self.lanes), bool), rewards=None)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = tensordict.get(("player", "action")).numpy()
+        lanes = self.lanes
+        scripted = [i for i, lane in enumerate(lanes) if lane.matchup.player is not None]
+        opponent_actions = act_all([lanes[i].matchup.player for i in scripted],
+                                   [lanes[i].observations[lanes[i].agent(OPPONENT)] for i in scripted])
+        played = actions.copy()
+        for i, action in zip(scripted, opponent_actions):
+            played[i, OPPONENT] = action
+        n = len(lanes)
+        rewards = np.zeros((n, SEATS, 1), np.float32)
+        step_totals = {name: np.zeros((n, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
+        done = np.zeros(n, bool)
+        for i, lane in enumerate(lanes):
+            names = (lane.agent(LEARNER), lane.agent(OPPONENT))
+            obs, reward, terminated, truncated, infos = lane.arena.step(
+                {names[LEARNER]: played[i, LEARNER], names[OPPONENT]: played[i, OPPONENT]})
+            lane.observations = obs
+            lane.steps += 1
+            for seat, name in enumerate(names):
+                info = infos[name]
+                rewards[i, seat, 0] = reward[name]
+                step_totals["episode_terms"][i, seat] = info["reward_terms"]
+                step_totals["episode_shots"][i, seat, 0] = info["num_shots"]
+                step_totals["episode_hits"][i, seat, 0] = info["hits"].sum()
+            if terminated[names[0]] or truncated[names[0]]:
+                done[i] = True
+                winner = infos[names[0]]["winner"]
+                lane.outcome = 0 if winner < 0 else (1 if winner == lane.slot else -1)
+        step_totals["episode_return"] = rewards
+        step_totals["episode_navmesh"] = _IS_NAVMESH[played[..., sp.H_PATH_TYPE]][..., None]
+        for name, value in step_totals.items():
+            self.totals[name] += value
+        return self._output(done=done, rewards=rewards)
+
+    # -- output -------------------------------------------------------------
+
+    def _output(self, done: np.ndarray, rewards: np.ndarray | None) -> TensorDict:
+        n = len(self.lanes)
+        seen = [lane.observations[lane.agent(seat)] for lane in self.lanes for seat in range(SEATS)]
+        parts = {p: np.stack([o[p] for o in seen]).reshape(n, SEATS, *_SHAPES[p]) for p in _PARTS}
+        masks = np.stack([o["head_masks"] for o in seen]).reshape(n, SEATS, sp.MASK_SIZE)
+        learner = np.ones((n, SEATS, 1), bool)
+        facts = np.empty((len(MATCH_FACTS), n, 1), np.int64)
+        for i, lane in enumerate(self.lanes):
+            m = lane.matchup
+            learner[i, OPPONENT] = m.kind == MIRROR
+            facts[:, i, 0] = (m.kind, m.opponent_id, lane.region, lane.slot, lane.seed, lane.steps,
+                              lane.outcome)
+        seat = {("observation", p): torch.from_numpy(a) for p, a in parts.items()}
+        seat[("observation", "head_masks")] = torch.from_numpy(masks)
+        seat["learner"] = torch.from_numpy(learner)
+        seat |= {name: torch.from_numpy(a.copy()) for name, a in self.totals.items()}
+        flags = torch.from_numpy(done).unsqueeze(-1)
+        out = TensorDict({name: torch.from_numpy(facts[k]) for k, name in enumerate(MATCH_FACTS)}, batch_size=[n])
+        out.set("player", TensorDict(seat, batch_size=[n, SEATS]))
+        if rewards is not None:
+            out.set(("player", "reward"), torch.from_numpy(rewards))
+        out.set("done", flags)
+        out.set("terminated", flags.clone())
+        out.set("truncated", torch.zeros_like(flags))
+        return out

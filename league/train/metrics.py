@@ -1,0 +1,168 @@
+"""What a run reports: finished matches, tensorboard scalars, the console.
+
+:func:`finished_matches` reads the matches that ended in a collected batch
+(one :class:`MatchRecord` each, from the learner's seat). :class:`TrainingLog`
+writes every update's scalars to tensorboard at ``step = frames`` and keeps
+the console informed (a live bar on a terminal, a line every few updates
+elsewhere). On resume it reopens the same tensorboard directory with
+``purge_step`` at the checkpoint's frames: events a killed run wrote after
+its last checkpoint are hidden, so no step is counted twice; the log is
+flushed before every checkpoint, so none before it is lost.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tensordict import TensorDictBase
+from torch.utils.tensorboard import SummaryWriter
+
+from envs.sim import REWARD_TERMS
+from league.train.match_env import LEARNER
+from league.train.opponents import OPPONENT_KINDS
+from league.train.ppo import UpdateStats
+
+log = logging.getLogger(__name__)
+WINDOW = 100  # matches per opponent kind behind each rate
+
+
+@dataclass(frozen=True)
+class MatchRecord:
+    """One finished training match, from the learner's seat (seat 0)."""
+
+    opponent_kind: int  # index into OPPONENT_KINDS
+    opponent_id: int
+    region: int
+    learner_slot: int  # 0: the learner was player_0, 1: player_1
+    seed: int  # the arena's reset seed
+    steps: int
+    outcome: int  # 1 won, 0 draw, -1 lost
+    episode_return: float
+    reward_terms: tuple[float, ...]  # REWARD_TERMS order, summed over the match
+    shots: int
+    hits: int
+    navmesh_steps: int  # steps whose path_type asked for a navmesh path
+
+
+def finished_matches(data: TensorDictBase) -> list[MatchRecord]:
+    """Every match that ended in this batch ``[lanes, time]``."""
+    nxt = data.get("next")
+    ended = nxt.get("done").squeeze(-1)
+    if not ended.any():
+        return []
+    final = nxt[ended]
+    seat = final.get("player")[:, LEARNER]
+    facts = {name: final.get(name).squeeze(-1).tolist()
+             for name in ("opponent_kind", "opponent_id", "region", "learner_slot", "seed", "match_steps",
+                          "outcome")}
+    terms = seat.get("episode_terms").tolist()
+    columns = {name: seat.get(name).squeeze(-1).tolist()
+               for name in ("episode_return", "episode_shots", "episode_hits", "episode_navmesh")}
+    return [MatchRecord(opponent_kind=facts["opponent_kind"][i], opponent_id=facts["opponent_id"][i],
+                        region=facts["region"][i], learner_slot=facts["learner_slot"][i], seed=facts["seed"][i],
+                        steps=facts["match_steps"][i], outcome=facts["outcome"][i],
+                        episode_return=columns["episode_return"][i], reward_terms=tuple(terms[i]),
+                        shots=int(columns["episode_shots"][i]), hits=int(columns["episode_hits"][i]),
+                        navmesh_steps=int(columns["episode_navmesh"][i]))
+            for i in range(len(terms))]
+
+
+@dataclass(frozen=True)
+class Speed:
+    """Frames (env steps) per second of one update's phases."""
+
+    collect: float
+    learn: float
+    total: float
+
+
+class TrainingLog:
+    """Tensorboard scalars and console progress of a run."""
+
+    def __init__(self, run_dir: Path, total_frames: int, tensorboard: bool, progress_bar: bool,
+                 console_every: int, purge_step: int | None = None, start_frames: int = 0):
+        self.writer = SummaryWriter(str(run_dir / "tensorboard"), purge_step=purge_step) if tensorboard else None
+        self.console_every = console_every
+        self.recent: dict[int, collections.deque] = {k: collections.deque(maxlen=WINDOW)
+                                                     for k in range(len(OPPONENT_KINDS))}
+        self.bar = None
+        if progress_bar and sys.stderr.isatty():
+            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed:,}/{task.total:,} "
+                                "frames"), TextColumn("{task.fields[fps]:,.0f} frames/s"),
+                                TextColumn("{task.fields[wins]}"), TimeRemainingColumn(), transient=False)
+            self.task = self.bar.add_task("train", total=total_frames, completed=start_frames, fps=0.0, wins="")
+            self.bar.start()
+
+    def scalar(self, name: str, value: float, step: int) -> None:
+        if self.writer is not None and np.isfinite(value):
+            self.writer.add_scalar(name, value, step)
+
+    def update(self, frames: int, updates: int, stats: UpdateStats, speed: Speed,
+               matches: list[MatchRecord]) -> None:
+        """Everything about one update, at step ``frames`` (the frames collected so far)."""
+        for name in ("loss_objective", "loss_critic", "loss_entropy", "kl_approx", "clip_fraction",
+                     "explained_variance", "grad_norm", "learning_rate"):
+            self.scalar(f"loss/{name}", getattr(stats, name), frames)
+        self.scalar("entropy/total", stats.entropy, frames)
+        for head, value in stats.head_entropy.items():
+            self.scalar(f"entropy/{head}", value, frames)
+        for phase in ("collect", "learn", "total"):
+            self.scalar(f"speed/frames_per_s_{phase}", getattr(speed, phase), frames)
+        self.scalar("speed/learner_samples", stats.samples, frames)
+        self.scalar("progress/updates", updates, frames)
+        self._matches(matches, frames)
+        self._console(frames, updates, stats, speed)
+
+    def _matches(self, matches: list[MatchRecord], frames: int) -> None:
+        for record in matches:
+            self.recent[record.opponent_kind].append(record)
+        if not matches:
+            return
+        self.scalar("episode/return", float(np.mean([m.episode_return for m in matches])), frames)
+        self.scalar("episode/length", float(np.mean([m.steps for m in matches])), frames)
+        terms = np.mean([m.reward_terms for m in matches], axis=0)
+        for name, value in zip(REWARD_TERMS, terms):
+            self.scalar(f"episode/reward_{name}", float(value), frames)
+        shots = sum(m.shots for m in matches)
+        self.scalar("behaviour/shots_per_match", shots / len(matches), frames)
+        if shots:
+            self.scalar("behaviour/hit_rate", sum(m.hits for m in matches) / shots, frames)
+        self.scalar("behaviour/navmesh_use", sum(m.navmesh_steps for m in matches) / sum(m.steps for m in matches),
+                    frames)
+        for kind, window in self.recent.items():
+            if window and any(m.opponent_kind == kind for m in matches):
+                outcomes = np.array([m.outcome for m in window])
+                name = OPPONENT_KINDS[kind]
+                self.scalar(f"result/win_rate_{name}", float((outcomes == 1).mean()), frames)
+                self.scalar(f"result/draw_rate_{name}", float((outcomes == 0).mean()), frames)
+                self.scalar(f"result/loss_rate_{name}", float((outcomes == -1).mean()), frames)
+
+    def win_rates(self) -> str:
+        """``mirror 51% random 80%``: win rate over the recent matches of each opponent kind played."""
+        return " ".join(f"{OPPONENT_KINDS[k]} {100 * np.mean([m.outcome == 1 for m in w]):.0f}%"
+                        for k, w in self.recent.items() if w)
+
+    def _console(self, frames: int, updates: int, stats: UpdateStats, speed: Speed) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=frames, fps=speed.total, wins=self.win_rates())
+        elif updates % self.console_every == 0:
+            log.info("update %d, %d frames, %.0f frames/s (collect %.0f, learn %.0f), entropy %.2f, kl %.4f, "
+                     "wins: %s", updates, frames, speed.total, speed.collect, speed.learn, stats.entropy,
+                     stats.kl_approx, self.win_rates() or "no match finished yet")
+
+    def flush(self) -> None:
+        if self.writer is not None:
+            self.writer.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+        if self.writer is not None:
+            self.writer.close()

@@ -1,0 +1,188 @@
+"""Who plays the other seat: the opponent seam of the training loop.
+
+Seat 0 of every training match is the learner; seat 1 is its opponent. At the
+start of each match the env asks its :class:`OpponentSource` for a
+:class:`Matchup`: the opponent's kind and id, the :class:`Player` that acts
+for seat 1 (``None`` in mirror self-play, where the learner's own policy plays
+both seats and both seats' transitions train it) and the spawn region.
+
+The source runs inside each collector worker, built there from the config by
+:func:`make_opponent_source`; its choice needs nothing from the learner
+process, so a worker plays match after match without a round trip. The
+league (a later issue) replaces the choice by matchmaking: register a source
+class in ``SOURCES`` and select it with ``league.source``; it may read the
+league's state from the run directory.
+
+A player follows the protocol of ``league.players.Player``: ``reset(seed)``
+starts a match, ``act(observation)`` gives the nine heads (int64) for one
+agent's observation dict; random and behaviour-tree opponents are that
+module's players. Frozen policies (:class:`PolicyPlayer`) load a snapshot
+file and reload it when the file changes, so opponent weights are swapped
+between matches without restarting a worker; players that share one frozen
+network act in one batch through :func:`act_all`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from league.bt import load_level
+from league.players import BTPlayer, Player, RandomPlayer
+from models.config import ModelConfig
+from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
+from models.snapshots import load_policy_weights
+
+# Every kind of opponent; a match's kind is logged as its index here.
+OPPONENT_KINDS = ("mirror", "random", "bt", "snapshot")
+MIRROR, RANDOM, BT, SNAPSHOT = range(len(OPPONENT_KINDS))
+
+
+@dataclass(frozen=True)
+class Matchup:
+    """The opponent of one match and where it is played."""
+
+    kind: int  # index into OPPONENT_KINDS
+    opponent_id: int  # stable id of the opponent (the league's player id), reported with the result
+    player: Player | None  # acts for seat 1; None: mirror self-play, the learner plays both seats
+    region: int | None = None  # spawn region 0-7; None: the arena config's (random when it has none)
+
+
+class OpponentSource(Protocol):
+    """Chooses the matchup of the next match in lane ``lane`` of a worker."""
+
+    def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
+        ...
+
+
+class FrozenPolicy:
+    """The policy network with the weights of a snapshot file, acting without gradients.
+
+    ``refresh()`` reloads the file when it has changed since the last load:
+    a league that rewrites a snapshot in place (atomically) swaps the weights
+    every worker plays against at their next match.
+    """
+
+    def __init__(self, model: ModelConfig, path: str | os.PathLike, greedy: bool = False):
+        self.path = Path(path)
+        self.keys = PolicyKeys.for_group(None)
+        self.policy = build_policy(model, self.keys)
+        self.policy.networks.requires_grad_(False)
+        self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+        self._stamp: tuple[int, int] | None = None
+        self.refresh()
+
+    def refresh(self) -> None:
+        stat = self.path.stat()
+        stamp = (stat.st_mtime_ns, stat.st_size)
+        if stamp != self._stamp:
+            load_policy_weights(self.policy.networks, self.path)
+            self._stamp = stamp
+
+    @torch.no_grad()
+    def act(self, observations: Sequence[dict], hidden: torch.Tensor, cell: torch.Tensor):
+        """Actions for a batch of observations with their LSTM states; returns (actions, hidden, cell)."""
+        keys = self.keys
+        n = len(observations)
+        td = TensorDict({keys.observation_part(p): torch.from_numpy(np.stack([o[p] for o in observations]))
+                         for p in (*ENCODED_PARTS, MASKS_PART)}, batch_size=[n])
+        td.set(keys.is_init, torch.zeros(n, 1, dtype=torch.bool))
+        td.set(keys.hidden, hidden)
+        td.set(keys.cell, cell)
+        with set_exploration_type(self.exploration):
+            self.policy.actor(td)
+        return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
+
+
+class PolicyPlayer:
+    """A frozen policy as a player: its own LSTM state, zeroed at every match."""
+
+    def __init__(self, frozen: FrozenPolicy):
+        self.frozen = frozen
+        self.name = f"snapshot:{frozen.path.name}"
+        size = frozen.policy.config.lstm_size
+        self.hidden = torch.zeros(size)
+        self.cell = torch.zeros(size)
+
+    def reset(self, seed: int | None) -> None:
+        if seed is not None:
+            torch.manual_seed(seed)
+        self.hidden.zero_()
+        self.cell.zero_()
+
+    def act(self, observation: dict) -> np.ndarray:
+        return act_all([self], [observation])[0]
+
+
+def act_all(players: Sequence[Player], observations: Sequence[dict]) -> list[np.ndarray]:
+    """Each player's action for its observation; policy players of one network act in one batch."""
+    actions: list[np.ndarray | None] = [None] * len(players)
+    groups: dict[int, list[int]] = {}
+    for i, player in enumerate(players):
+        if isinstance(player, PolicyPlayer):
+            groups.setdefault(id(player.frozen), []).append(i)
+        else:
+            actions[i] = player.act(observations[i])
+    for members in groups.values():
+        frozen = players[members[0]].frozen
+        hidden = torch.stack([players[i].hidden for i in members])
+        cell = torch.stack([players[i].cell for i in members])
+        acts, hidden, cell = frozen.act([observations[i] for i in members], hidden, cell)
+        for j, i in enumerate(members):
+            players[i].hidden, players[i].cell = hidden[j], cell[j]
+            actions[i] = acts[j]
+    return actions
+
+
+class FixedMixture:
+    """Opponents drawn per match from a fixed list with fixed weights (``league.opponents``).
+
+    Each entry's id is its index in the list. Spawn regions are drawn
+    uniformly from ``league.regions`` (null: the arena config decides).
+    """
+
+    def __init__(self, opponents: Sequence, regions: Sequence[int] | None, model: ModelConfig,
+                 decision_hz: float):
+        self.kinds = [OPPONENT_KINDS.index(entry.kind) for entry in opponents]
+        weights = np.array([entry.weight for entry in opponents], dtype=np.float64)
+        self.probabilities = weights / weights.sum()
+        self.regions = None if regions is None else [int(r) for r in regions]
+        self._factories: list[Callable[[], Player | None]] = []
+        frozen: dict[str, FrozenPolicy] = {}
+        for entry, kind in zip(opponents, self.kinds):
+            if kind == MIRROR:
+                self._factories.append(lambda: None)
+            elif kind == RANDOM:
+                self._factories.append(RandomPlayer)
+            elif kind == BT:
+                level = load_level(entry.name)
+                self._factories.append(lambda level=level: BTPlayer(level, decision_hz))
+            else:
+                net = frozen.setdefault(entry.name, FrozenPolicy(model, entry.name))
+                self._factories.append(lambda net=net: (net.refresh(), PolicyPlayer(net))[1])
+
+    def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
+        index = int(rng.choice(len(self.kinds), p=self.probabilities))
+        region = None if self.regions is None else int(rng.choice(self.regions))
+        return Matchup(kind=self.kinds[index], opponent_id=index, player=self._factories[index](), region=region)
+
+
+# league.source -> the class that chooses opponents; the league issue adds its matchmaking here.
+SOURCES = {"fixed": FixedMixture}
+
+
+def make_opponent_source(league, model: ModelConfig, decision_hz: float) -> OpponentSource:
+    """The source named by ``league.source``, built from the league config (``LeagueConfig``)."""
+    return SOURCES[league.source](league.opponents, league.regions, model, decision_hz)
+
+
+def opponent_names(league) -> list[str]:
+    """A readable name per opponent id of a FixedMixture: ``mirror``, ``random``, ``bt:bt_easy``, ..."""
+    return [entry.kind if not entry.name else f"{entry.kind}:{Path(entry.name).stem}" for entry in league.opponents]

@@ -1,0 +1,93 @@
+"""The training program's config (conf/, league/train/config.py): every group and
+experiment composes into a checked TrainConfig, scale shrinks any experiment,
+and bad keys or values stop the run with a message naming them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from league.train.config import ConfigError, TrainConfig, register_schema, to_train_config
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+GROUPS = ("algo", "collector", "league", "logger", "scale", "env", "model")
+register_schema()
+OmegaConf.register_new_resolver("resume_or", lambda resume, fresh: resume if resume else fresh, replace=True)
+
+
+def _compose(*overrides: str):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def _options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+def test_the_default_config_composes_into_a_checked_train_config():
+    config = to_train_config(_compose())
+    assert isinstance(config, TrainConfig)
+    assert config.env.map_size == (1000.0, 400.0) and config.scale == "full" and config.experiment == "default"
+    assert config.frames_per_batch == 2 * 16 * 128
+
+
+@pytest.mark.parametrize("group,option", [(g, o) for g in GROUPS for o in _options(g)])
+def test_every_option_of_every_group_composes(group, option):
+    config = to_train_config(_compose(f"{group}={option}"))
+    assert isinstance(config, TrainConfig)
+
+
+@pytest.mark.parametrize("experiment", _options("experiment"))
+def test_every_experiment_composes_and_names_itself(experiment):
+    config = to_train_config(_compose(f"+experiment={experiment}"))
+    assert config.experiment == experiment
+
+
+@pytest.mark.parametrize("experiment", _options("experiment"))
+def test_scale_smoke_shrinks_every_experiment(experiment):
+    full = to_train_config(_compose(f"+experiment={experiment}"))
+    smoke = to_train_config(_compose(f"+experiment={experiment}", "scale=smoke"))
+    assert smoke.scale == "smoke"
+    assert smoke.collector.total_frames <= 4096 and smoke.collector.workers <= 1
+    assert smoke.env.max_steps <= 300
+    assert smoke.league == full.league and smoke.model == full.model  # what the run is about is kept
+
+
+def test_the_smoke_experiment_is_the_default_setup_at_smoke_scale():
+    a = OmegaConf.to_container(_compose("+experiment=smoke"))
+    b = OmegaConf.to_container(_compose("scale=smoke"))
+    a.pop("experiment"), b.pop("experiment")
+    assert a == b
+
+
+def test_a_misspelt_key_is_an_error_naming_it():
+    with pytest.raises(Exception, match="lstm_sise"):
+        _compose("model.lstm_sise=64")
+    with pytest.raises(ConfigError, match="stepz_per_batch"):  # "+" adds past the schema: caught after
+        to_train_config(_compose("+collector.stepz_per_batch=64"))
+
+
+def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
+    with pytest.raises(Exception, match="collector.lanes"):
+        _compose("collector.lanes=many")
+    with pytest.raises(Exception, match="algo.epochs"):
+        _compose("algo.epochs=2.5")
+
+
+@pytest.mark.parametrize("override,key", [
+    ("algo.minibatch_size=100", "algo.minibatch_size"),
+    ("algo.gamma=1.5", "algo.gamma"),
+    ("league.opponents=[{kind: mirorr}]", "league.opponents[0].kind"),
+    ("league.opponents=[{kind: snapshot, name: /no/such/file.pt}]", "league.opponents[0].name"),
+    ("league.opponents=[{kind: bt, name: bt_impossible}]", "league.opponents[0].name"),
+    ("collector.total_frames=10", "collector.total_frames"),
+    ("env.max_steps=0", "max_steps"),
+    ("model.lidar_channels=[4,4,4,4,4]", "lidar_channels"),
+    ("device=tpu", "device"),
+])
+def test_a_value_out_of_range_is_a_config_error_naming_the_key(override, key):
+    with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        to_train_config(_compose(override))

@@ -1,0 +1,192 @@
+"""The training side of a match: MatchEnv's seats, opponents inside the env,
+and the opponent seam (league/train/match_env.py, league/train/opponents.py).
+
+Small arena, short matches, the small policy; CPU only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from envs import AGENTS, make_config
+from envs import spaces as sp
+from league.train.config import OpponentEntry
+from league.train.match_env import LEARNER, OPPONENT, MatchEnv
+from league.train.opponents import (
+    BT, MIRROR, RANDOM, SNAPSHOT, FixedMixture, FrozenPolicy, Matchup, PolicyPlayer, act_all,
+)
+from models.config import load_model_config
+from models.policy import build_policy
+from models.snapshots import save_policy_weights
+
+torch.set_num_threads(1)
+ARENA = make_config(map_size=(200.0, 160.0), max_steps=12)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return load_model_config("small")
+
+
+def _mixture(entries, small):
+    return FixedMixture([OpponentEntry(**e) for e in entries], None, small, ARENA.decision_hz)
+
+
+def _policy_action(td: dict) -> torch.Tensor:
+    """A legal action for every seat: the first legal value of every head."""
+    masks = td.get(("player", "observation", "head_masks")).bool()
+    heads = [masks[..., o:o + n].float().argmax(-1) for o, n in zip(sp.HEAD_OFFSETS, sp.HEAD_SIZES)]
+    return torch.stack(heads, -1)
+
+
+def _play(env: MatchEnv, steps: int):
+    td = env.reset()
+    out = []
+    for _ in range(steps):
+        td.set(("player", "action"), _policy_action(td))
+        step, td = env.step_and_maybe_reset(td)
+        out.append(step)
+    return torch.stack(out, dim=1)
+
+
+class SpyPlayer:
+    """Plays a fixed legal action and remembers what it saw."""
+
+    def __init__(self):
+        self.seen = []
+        self.seeds = []
+
+    def reset(self, seed):
+        self.seeds.append(seed)
+
+    def act(self, observation):
+        self.seen.append(observation)
+        return np.asarray(sp.NOOP_ACTION)
+
+
+def test_match_env_passes_torchrl_spec_checks(small):
+    check_env_specs(MatchEnv(ARENA, 3, _mixture([{"kind": "random"}], small)))
+
+
+def test_the_learner_takes_both_spawn_slots_in_turn(small):
+    env = MatchEnv(ARENA, 2, _mixture([{"kind": "random"}], small), seed=1)
+    data = _play(env, 40)  # matches of 12 steps: three or four per lane
+    for lane in range(2):
+        slots = data.get("learner_slot")[lane, :, 0]
+        done = data.get(("next", "done"))[lane, :, 0]
+        per_match = [int(slots[t]) for t in range(40) if t == 0 or done[t - 1]]
+        assert len(per_match) >= 3
+        assert per_match == [(lane + k) % 2 for k in range(len(per_match))], per_match
+
+
+def test_a_player_opponent_acts_on_seat_one_from_its_own_observation(small):
+    spy = SpyPlayer()
+    source = lambda lane, rng: Matchup(kind=RANDOM, opponent_id=7, player=spy)  # noqa: E731
+    env = MatchEnv(ARENA, 1, source, seed=2)
+    td = env.reset()
+    opponent_agent = AGENTS[1 - int(td.get("learner_slot")[0, 0])]
+    observed = td.get(("player", "observation", "basic"))[0, OPPONENT].numpy()
+    td.set(("player", "action"), _policy_action(td))
+    env.step(td)
+    np.testing.assert_array_equal(spy.seen[0]["basic"], observed)
+    arena = env.lanes[0].arena
+    assert np.array_equal(arena.core.prev_action[AGENTS.index(opponent_agent)], sp.NOOP_ACTION)
+    assert td.get(("player", "learner"))[0, :, 0].tolist() == [True, False]
+    assert int(td.get("opponent_id")[0, 0]) == 7 and len(spy.seeds) == 1
+
+
+def test_mirror_matches_mark_both_seats_as_the_learner(small):
+    env = MatchEnv(ARENA, 4, _mixture([{"kind": "mirror"}], small))
+    td = env.reset()
+    assert td.get(("player", "learner")).all()
+    assert (td.get("opponent_kind") == MIRROR).all()
+
+
+def test_outcome_is_the_learners_and_totals_add_up_over_the_match(small):
+    env = MatchEnv(make_config(map_size=(200.0, 160.0), max_steps=60), 8,
+                   _mixture([{"kind": "random"}], small), seed=3)
+    data = _play(env, 60)
+    nxt = data.get("next")
+    ended = nxt.get("done")[..., 0]
+    assert ended.any()
+    checked = 0
+    for lane, t in zip(*torch.nonzero(ended, as_tuple=True)):
+        start = t
+        while start > 0 and not nxt.get("done")[lane, start - 1, 0]:
+            start -= 1
+        rewards = nxt.get(("player", "reward"))[lane, start:t + 1, :, 0].sum(0)
+        torch.testing.assert_close(nxt.get(("player", "episode_return"))[lane, t, :, 0], rewards)
+        outcome = int(nxt.get("outcome")[lane, t, 0])
+        learner_won = nxt.get(("player", "episode_terms"))[lane, t, LEARNER, 0] > 0  # REWARD_TERMS[0] is win
+        learner_lost = nxt.get(("player", "episode_terms"))[lane, t, LEARNER, 1] < 0
+        assert outcome == (1 if learner_won else -1 if learner_lost else 0)
+        checked += 1
+    assert checked >= 8
+
+
+def test_a_timeout_terminates_the_match_it_is_not_a_truncation(small):
+    env = MatchEnv(make_config(map_size=(200.0, 160.0), max_steps=3), 2, _mixture([{"kind": "mirror"}], small))
+    data = _play(env, 3)
+    assert data.get(("next", "terminated"))[:, -1].all()
+    assert not data.get(("next", "truncated")).any()
+
+
+# -- the opponent seam -------------------------------------------------------
+
+
+def test_fixed_mixture_draws_opponents_at_their_weights(small):
+    source = _mixture([{"kind": "mirror", "weight": 3.0}, {"kind": "random", "weight": 1.0}], small)
+    rng = np.random.default_rng(0)
+    draws = [source(0, rng) for _ in range(4000)]
+    mirror = np.mean([d.kind == MIRROR for d in draws])
+    assert abs(mirror - 0.75) < 0.03
+    assert all((d.player is None) == (d.kind == MIRROR) for d in draws)
+    assert {d.opponent_id for d in draws} == {0, 1}
+
+
+def test_bt_opponents_are_fresh_behaviour_tree_players_of_their_level(small):
+    source = _mixture([{"kind": "bt", "name": "bt_easy"}], small)
+    rng = np.random.default_rng(0)
+    first, second = source(0, rng), source(1, rng)
+    assert first.kind == BT and first.player.name == "bt_easy"
+    assert first.player is not second.player  # two lanes never share a tree's memory
+
+
+def _observation(seed: int) -> dict:
+    env = MatchEnv(ARENA, 1, lambda lane, rng: Matchup(kind=MIRROR, opponent_id=0, player=None), seed=seed)
+    env.reset()
+    return env.lanes[0].observations[AGENTS[0]]
+
+
+def test_policy_players_of_one_snapshot_act_in_one_batch_as_they_would_alone(small, tmp_path):
+    torch.manual_seed(0)
+    path = tmp_path / "snapshot.pt"
+    save_policy_weights(build_policy(small).networks, path)
+    frozen = FrozenPolicy(small, path, greedy=True)
+    alone, together = [PolicyPlayer(frozen) for _ in range(3)], [PolicyPlayer(frozen) for _ in range(3)]
+    observations = [_observation(s) for s in range(3)]
+    for step in range(3):  # the LSTM state carries over steps, per player
+        expected = [p.act(o) for p, o in zip(alone, observations)]
+        got = act_all(together, observations)
+        for e, g in zip(expected, got):
+            np.testing.assert_array_equal(e, g)
+
+
+def test_a_snapshot_opponent_picks_up_new_weights_at_its_next_match(small, tmp_path):
+    path = tmp_path / "snapshot.pt"
+    torch.manual_seed(1)
+    first = build_policy(small)
+    save_policy_weights(first.networks, path)
+    source = _mixture([{"kind": "snapshot", "name": str(path)}], small)
+    rng = np.random.default_rng(0)
+    matchup = source(0, rng)
+    assert matchup.kind == SNAPSHOT
+    net = matchup.player.frozen.policy.networks
+    assert torch.equal(net.value_head[0].weight, first.networks.value_head[0].weight)
+    torch.manual_seed(2)
+    second = build_policy(small)
+    save_policy_weights(second.networks, path)
+    source(0, rng)  # the next match
+    assert torch.equal(net.value_head[0].weight, second.networks.value_head[0].weight)

@@ -1,0 +1,123 @@
+"""The training program end to end (league/run.py): ``python -m league.run`` in a
+subprocess at smoke scale: a finished run, a killed and resumed one, config errors."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from league.train.checkpoints import list_checkpoints, read_checkpoint
+from models.config import load_model_config
+from models.policy import build_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE_FRAMES, SMOKE_BATCH = 2560, 256  # conf/scale/smoke.yaml: 1 worker x 4 lanes x 64 steps
+# The scalars of the issue, by tensorboard tag (per-head entropies, every reward term, ...).
+REQUIRED_TAGS = (
+    ["loss/loss_objective", "loss/loss_critic", "loss/loss_entropy", "loss/kl_approx", "loss/clip_fraction",
+     "loss/explained_variance", "loss/grad_norm", "loss/learning_rate", "entropy/total",
+     "speed/frames_per_s_collect", "speed/frames_per_s_learn", "speed/frames_per_s_total",
+     "episode/return", "episode/length", "result/win_rate_mirror", "result/draw_rate_mirror",
+     "result/loss_rate_mirror", "behaviour/navmesh_use", "behaviour/shots_per_match", "behaviour/hit_rate"]
+    + [f"entropy/{h}" for h in ("fire", "gun_yaw", "gun_pitch", "move_type", "path_type", "motion", "posture",
+                                "lean", "special")]
+    + [f"episode/reward_{t}" for t in ("win", "lose", "draw", "navigation", "hit_dealt", "hit_taken",
+                                       "blind_fire", "jitter", "posture_spam", "exposed_under_fire")])
+
+
+def _command(*overrides: str) -> list[str]:
+    return [sys.executable, "-m", "league.run", *overrides]
+
+
+def _run(*overrides: str, timeout: float = 240) -> tuple[int, str]:
+    """Exit code and everything printed (hydra logs to stdout, errors go to stderr)."""
+    result = subprocess.run(_command(*overrides), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, timeout=timeout)
+    return result.returncode, result.stdout
+
+
+def _scalars(run_dir: Path, tag: str) -> list[tuple[int, float]]:
+    events = EventAccumulator(str(run_dir / "tensorboard"))
+    events.Reload()
+    return [(e.step, e.value) for e in events.Scalars(tag)]
+
+
+def test_the_smoke_experiment_runs_to_the_end_with_tensorboard_and_a_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    code, output = _run("+experiment=smoke", f"hydra.run.dir={run_dir}")
+    assert code == 0, output[-3000:]
+    events = EventAccumulator(str(run_dir / "tensorboard"))
+    events.Reload()
+    missing = sorted(set(REQUIRED_TAGS) - set(events.Tags()["scalars"]))
+    assert not missing, missing
+    assert [s for s, _ in _scalars(run_dir, "progress/updates")][-1] == SMOKE_FRAMES
+    state = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])
+    assert state["counters"]["frames"] == SMOKE_FRAMES
+    assert (run_dir / "config.yaml").is_file()
+
+
+def test_a_killed_run_resumes_past_a_corrupt_checkpoint_with_no_step_lost_or_repeated(tmp_path):
+    run_dir = tmp_path / "run"
+    checkpoints = run_dir / "checkpoints"
+    first = subprocess.Popen(_command("+experiment=smoke", "model=small", "logger.checkpoint_seconds=1",
+                                      f"hydra.run.dir={run_dir}"), cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 180
+    while len(list_checkpoints(checkpoints)) < 2 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(first.pid, signal.SIGKILL)  # the learner and its collector worker, mid-run
+    first.wait()
+    saved = list_checkpoints(checkpoints)
+    assert len(saved) >= 2 and read_checkpoint(saved[-1])["counters"]["frames"] < SMOKE_FRAMES
+    fallback = read_checkpoint(saved[-2])["counters"]
+    saved[-1].write_bytes(saved[-1].read_bytes()[:1000])  # the newest checkpoint is corrupt
+
+    code, output = _run(f"resume={run_dir}")
+    assert code == 0, output[-3000:]
+    assert f"{saved[-1].name} is unreadable" in output and "falling back" in output
+    assert f"resumed from {saved[-2]} at {fallback['frames']} frames, update {fallback['updates']}" in output
+    updates = _scalars(run_dir, "progress/updates")
+    assert [s for s, _ in updates] == list(range(SMOKE_BATCH, SMOKE_FRAMES + 1, SMOKE_BATCH))
+    assert [v for _, v in updates] == list(range(1, SMOKE_FRAMES // SMOKE_BATCH + 1))
+    final = read_checkpoint(list_checkpoints(checkpoints)[-1])
+    assert final["counters"]["frames"] == SMOKE_FRAMES and final["counters"]["updates"] == 10
+    build_policy(load_model_config("small")).networks.load_state_dict(final["networks"])
+
+    code, output = _run(f"resume={run_dir}", "collector.lanes=8")
+    assert code != 0
+    assert "collector.lanes: run has 4, command line gives 8" in output
+
+
+def test_sigterm_stops_after_the_update_in_progress_with_a_checkpoint(tmp_path):
+    run_dir, log = tmp_path / "run", tmp_path / "out.txt"
+    with log.open("w") as out:
+        run = subprocess.Popen(_command("+experiment=smoke", "model=small", f"hydra.run.dir={run_dir}"), cwd=ROOT,
+                               stdout=out, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 120
+        while "update 2," not in log.read_text() and run.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        run.send_signal(signal.SIGTERM)
+        assert run.wait(timeout=60) == 0
+    output = log.read_text()
+    assert "stopping after this update" in output and "stopped at" in output
+    last = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
+    assert 2 <= last["updates"] < SMOKE_FRAMES // SMOKE_BATCH
+    assert _scalars(run_dir, "progress/updates")[-1] == (last["frames"], float(last["updates"]))
+
+
+@pytest.mark.parametrize("override,message", [
+    ("algo.clip_epsilom=0.1", "Key 'clip_epsilom' not in 'AlgoConfig'"),
+    ("collector.lanes=many", "full_key: collector.lanes"),
+])
+def test_a_bad_key_or_type_stops_the_run_at_start_naming_it(tmp_path, override, message):
+    code, output = _run("+experiment=smoke", override, f"hydra.run.dir={tmp_path / 'run'}", timeout=60)
+    assert code != 0
+    assert message in output
+    assert not (tmp_path / "run" / "checkpoints").exists()
