@@ -9,8 +9,8 @@ ones wherever it plays.
 
     make_player_factory("random")     RandomPlayer
     make_player_factory("bt_hard")    BTPlayer of a level in conf/bt/
-    make_player_factory("policy:PATH")  a policy checkpoint: the place where
-                                        the policy issue plugs in (not yet)
+    make_player_factory("policy:PATH[@small]")  PolicyPlayer of a weights file (a snapshot) of
+                                               the default (or named) model preset
 """
 
 from __future__ import annotations
@@ -75,13 +75,18 @@ class BTPlayer:
 
 def make_player_factory(spec: str) -> PlayerFactory:
     """A factory of players from a name: ``random``, a BT level (``bt_easy``, ...)
-    or ``policy:<checkpoint>``."""
+    or ``policy:<weights file>[@<model preset>]``."""
     if spec == "random":
         return RandomPlayer
     if spec.startswith("policy:"):
-        # Policy checkpoints plug in here: a class with the Player protocol that loads
-        # the checkpoint once and keeps its recurrent state per match (reset -> zeros).
-        raise NotImplementedError(f"{spec!r}: policy players arrive with the policy issue (models/)")
+        # policy:<weights file>[@<model preset of conf/model>]; the weights load once, each
+        # player keeps its own recurrent state (zeroed at every match)
+        from league.train.opponents import FrozenPolicy, PolicyPlayer
+        from models.config import load_model_config
+
+        path, _, preset = spec[len("policy:"):].partition("@")
+        frozen = FrozenPolicy(load_model_config(preset or "default"), path)
+        return lambda: PolicyPlayer(frozen)
     if spec in LEVEL_NAMES or spec.endswith(".yaml"):
         level = load_level(spec)
         return lambda: BTPlayer(level)

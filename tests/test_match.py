@@ -113,9 +113,25 @@ def test_a_level_file_path_makes_a_bt_player():
     assert isinstance(player, BTPlayer) and player.name == "bt_medium"
 
 
-def test_policy_checkpoints_have_their_place_but_not_yet_an_implementation():
-    with pytest.raises(NotImplementedError, match="policy"):
-        make_player_factory("policy:runs/latest.pt")
+def test_a_policy_weights_file_makes_a_player_that_plays_a_match(tmp_path):
+    import torch
+    from models.config import load_model_config
+    from models.policy import build_policy
+    from models.snapshots import save_policy_weights
+    torch.manual_seed(0)
+    path = tmp_path / "snapshot.pt"
+    save_policy_weights(build_policy(load_model_config("small")).networks, path)
+    factory = make_player_factory(f"policy:{path}@small")
+    player = factory()
+    assert isinstance(player, Player)
+    results = play_matches(factory, make_player_factory("bt_static"), seeds=[0, 1], regions=[0, 1],
+                           map_size=(200.0, 160.0), max_steps=30)
+    assert len(results.records) == 2
+
+
+def test_a_missing_policy_file_is_a_clear_error():
+    with pytest.raises(FileNotFoundError):
+        make_player_factory("policy:runs/none.pt@small")
 
 
 def test_an_unknown_player_is_refused_listing_the_known_ones():
