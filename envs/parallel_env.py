@@ -68,6 +68,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._np_random = np.random.default_rng()
         self._actions = np.zeros((NUM_AGENTS, sp.NUM_HEADS), dtype=np.int64)
         self._sizes = np.array(sp.HEAD_SIZES, dtype=np.int64)
+        self._staged = np.zeros_like(self._actions)
 
     def observation_space(self, agent: str):
         return self.observation_spaces[agent]
@@ -93,7 +94,7 @@ class ArenaParallelEnv(ParallelEnv):
                                  f"or (x, y, yaw) with yaw in radians")
         self.core.reset(self._np_random, None if region is None else int(region), spawn)
         self.agents = list(self.possible_agents)
-        return self._observations(), {a: self._info(i) for i, a in enumerate(self.agents)}
+        return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -105,12 +106,13 @@ class ArenaParallelEnv(ParallelEnv):
         rewards = core.rewards
         done, trunc = core.terminated, core.truncated
         names = self.agents
+        winner = core.winner()
         out = (
             obs,
             {a: float(rewards[i]) for i, a in enumerate(names)},
             {a: done for a in names},
             {a: trunc for a in names},
-            {a: self._info(i) for i, a in enumerate(names)},
+            {a: self._info(i, winner) for i, a in enumerate(names)},
         )
         if done or trunc:
             self.agents = []
@@ -126,14 +128,14 @@ class ArenaParallelEnv(ParallelEnv):
                 raise ValueError(f"actions for unknown agent(s) {unknown}; live agents: {self.agents}")
             missing = [a for a in self.agents if a not in actions]
             raise ValueError(f"no action for agent(s) {missing}; every live agent acts each step")
-        try:
-            # fast path: integer arrays of the right shape, checked at once
-            staged = np.stack([np.asarray(actions[a]) for a in self.possible_agents])
-            fast = staged.dtype.kind in "iu" and staged.shape == self._actions.shape
-        except ValueError:
-            fast = False
-        if not (fast and ((staged >= 0) & (staged < self._sizes)).all()):
-            staged = np.stack([self._parse(a, actions[a]) for a in self.possible_agents])
+        staged = self._staged
+        for i, agent in enumerate(self.possible_agents):
+            action = actions[agent]
+            # fast path: an integer array of the right shape inside every head's range
+            if not (isinstance(action, np.ndarray) and action.dtype.kind in "iu" and action.shape == self._sizes.shape
+                    and (action >= 0).all() and (action < self._sizes).all()):
+                action = self._parse(agent, action)
+            staged[i] = action
         self._actions[:] = staged
 
     def _parse(self, agent: str, action: Any) -> np.ndarray:
@@ -167,13 +169,14 @@ class ArenaParallelEnv(ParallelEnv):
                  "depth": c.depth.copy(), "lidar": c.lidar.copy(), "head_masks": c.masks.copy()}
         return {agent: {key: value[i] for key, value in parts.items()} for i, agent in enumerate(self.agents)}
 
-    def _info(self, i: int) -> dict[str, Any]:
+    def _info(self, i: int, winner: int | None) -> dict[str, Any]:
         """Per-step facts for measurement, as fixed-shape numbers (TorchRL turns
         every info key into a spec): see INFO_KEYS."""
         c = self.core
-        winner = c.winner()
-        shots = c.shots[i].astype(np.float32)
-        shots[c.n_shots[i]:] = 0.0
+        n = c.n_shots[i]
+        shots = np.zeros(c.shots.shape[1:], np.float32)
+        if n:
+            shots[:n] = c.shots[i, :n]
         return {
             "reward_terms": c.reward_terms[i].astype(np.float32),
             "position": c.state[i, :3].astype(np.float32),
@@ -181,8 +184,8 @@ class ArenaParallelEnv(ParallelEnv):
             "ammo": int(c.state[i, S_MAG]),
             "region": c.region,
             "shots": shots,
-            "num_shots": int(c.n_shots[i]),
-            "hits": _hits_by_part(shots[: c.n_shots[i]]),
+            "num_shots": int(n),
+            "hits": _hits_by_part(shots[:n]),
             "kill": winner == i,
             "winner": -1 if winner is None else winner,
         }
@@ -203,7 +206,11 @@ class ArenaParallelEnv(ParallelEnv):
 
 def _hits_by_part(shots: np.ndarray) -> np.ndarray:
     """Rounds that hit each body part (PART_NAMES order) this step."""
-    return np.bincount(shots[:, 6][shots[:, 6] >= 0].astype(np.int64), minlength=len(PART_NAMES))
+    hits = np.zeros(len(PART_NAMES), np.int64)
+    for part in shots[:, 6]:
+        if part >= 0:
+            hits[int(part)] += 1
+    return hits
 
 
 def parallel_env(**overrides: Any) -> ArenaParallelEnv:

@@ -1352,8 +1352,10 @@ class ArenaCore:
     def _navmesh_decisions(self, actions: np.ndarray) -> None:
         """Start, resume or stop navmesh paths (the time-sliced part of the rule)."""
         st, ns = self.state, self.config.nsrl
-        t = self.world[W_TIME]
         on_slice = self.step_count % ns.navmesh_slice_steps == 0
+        if not on_slice and not st[:, S_NAV_RUNNING].any():
+            return  # the common case: nothing runs and no request counts now
+        t = self.world[W_TIME]
         for a in range(NUM_AGENTS):
             if st[a, S_NAV_RUNNING] > 0:
                 moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
