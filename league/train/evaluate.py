@@ -9,7 +9,6 @@ stopping at the first matches to finish.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +17,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import ArenaConfig
 from league.train.collection import make_match_env
+from league.figures import wilson_interval
 from league.train.config import LeagueConfig, OpponentEntry
 from models.policy import Policy
 
@@ -38,14 +38,9 @@ class Evaluation:
     def win_rate(self) -> float:
         return self.wins / max(self.matches, 1)
 
-    def wilson_interval(self, z: float = 1.96) -> tuple[float, float]:
+    def wilson_interval(self, z: float = 1.959964) -> tuple[float, float]:
         """The Wilson score interval of the win rate (95% by default)."""
-        n, p = self.matches, self.win_rate
-        if n == 0:
-            return 0.0, 1.0
-        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-        return centre - half, centre + half
+        return wilson_interval(self.wins, self.matches, z)
 
 
 @torch.no_grad()

@@ -1,0 +1,34 @@
+"""python -m league.evaluate: any player, or every checkpoint of a run, against an opponent."""
+
+import torch
+from omegaconf import OmegaConf
+
+from league.evaluate import main
+from league.train.checkpoints import save_checkpoint
+from league.train.config import TrainConfig
+from models.config import load_model_config
+from models.policy import build_policy
+
+SMALL = ["--map-size", "200", "160", "--max-steps", "60"]
+
+
+def test_a_player_against_an_opponent_prints_the_record_and_its_interval(capsys):
+    main(["bt_easy", "--opponent", "bt_static", "--matches", "4", *SMALL])
+    out = capsys.readouterr().out
+    assert "bt_easy vs bt_static: " in out and "over 4 matches" in out and "95% interval" in out
+
+
+def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve(tmp_path, capsys):
+    config = TrainConfig()
+    config.model = load_model_config("small")
+    (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+    torch.manual_seed(0)
+    networks = build_policy(config.model).networks
+    for updates, frames in ((1, 256), (2, 512)):
+        state = {"networks": networks.state_dict(), "counters": {"frames": frames, "updates": updates}}
+        save_checkpoint(tmp_path / "checkpoints", state, updates, keep=5)
+    main([str(tmp_path), "--opponent", "bt_static", "--matches", "2", "--plot", str(tmp_path / "curve.png"),
+          *SMALL])
+    out = capsys.readouterr().out
+    assert "at 256 frames" in out and "at 512 frames" in out
+    assert (tmp_path / "curve.png").stat().st_size > 1000
