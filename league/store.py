@@ -156,6 +156,15 @@ class LeagueStore:
                                 (kind,) if kind else ()).fetchall()
         return [_player(r) for r in rows]
 
+    def player_id(self, name: str) -> int | None:
+        """The player's SQLite rowid: a stable integer id (a match's opponent_id in training)."""
+        row = self._db.execute("SELECT rowid FROM players WHERE name = ?", (name,)).fetchone()
+        return None if row is None else int(row[0])
+
+    def player_name(self, player_id: int) -> str | None:
+        row = self._db.execute("SELECT name FROM players WHERE rowid = ?", (int(player_id),)).fetchone()
+        return None if row is None else row[0]
+
     # -- matches -------------------------------------------------------------------
 
     def record_match(self, player_a: str, player_b: str, score_a: float, *, side_a: int, region: int, length: int,

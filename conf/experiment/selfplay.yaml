@@ -1,6 +1,6 @@
 # @package _global_
-# Self-play on the paper's map: mirror matches plus scripted opponents.
-# (The league issue adds snapshots, matchmaking and the eight-region curriculum.)
+# The league: self-play with snapshots alongside the BT levels, across the eight spawn regions
+# (conf/league/league.yaml; snapshots under RUN_DIR/snapshots, players and matches in RUN_DIR/league.db).
 defaults:
-  - override /league: mixed
+  - override /league: league
 experiment: selfplay

@@ -23,6 +23,7 @@ from omegaconf.errors import OmegaConfBaseException
 from envs.config import ArenaConfig, make_config
 from models.config import ModelConfig
 from league.bt import load_level
+from league.matchmaking import OpponentMix
 from league.train.opponents import OPPONENT_KINDS, SOURCES
 
 
@@ -78,6 +79,15 @@ class LeagueConfig:
     source: str = "fixed"  # the OpponentSource class in league.train.opponents.SOURCES
     opponents: List[OpponentEntry] = field(default_factory=lambda: [OpponentEntry()])
     regions: Optional[List[int]] = None  # spawn regions drawn uniformly per match; null: the env config's
+    # source league (league.train.opponents.LeagueSource): matchmaking over RUN_DIR/league.db
+    store: Optional[str] = None  # the league database; league/run.py sets it to RUN_DIR/league.db
+    latest_self: float = 0.35  # share of mirror matches against the current weights
+    snapshots: float = 0.45  # share of matches against past snapshots (PFSP)
+    bt: float = 0.2  # share of matches against the BT levels (PFSP)
+    pfsp_weighting: str = "hard"  # league.matchmaking.PFSP_WEIGHTINGS: hard, variance, linear, uniform
+    region_mode: str = "hard"  # hard: regions where the learner wins least more often; uniform
+    snapshot_every: int = 100  # updates between snapshots of the learner (source league) ...
+    min_snapshots: int = 4  # ... fewer when the run is short: at least this many snapshots per run
 
 
 @dataclass
@@ -182,6 +192,13 @@ def check(config: TrainConfig) -> None:
                 raise ConfigError(f"{key}.name={entry.name!r}: {err}") from None
         if entry.kind == "snapshot":
             _need(Path(entry.name).is_file(), f"{key}.name", entry.name, "an existing policy weights file")
+    _need(g.region_mode in ("hard", "uniform"), "league.region_mode", g.region_mode, "hard or uniform")
+    _need(g.snapshot_every >= 1, "league.snapshot_every", g.snapshot_every, ">= 1")
+    _need(g.min_snapshots >= 0, "league.min_snapshots", g.min_snapshots, ">= 0")
+    try:
+        OpponentMix(g.latest_self, g.snapshots, g.bt, g.pfsp_weighting)
+    except ValueError as err:
+        raise ConfigError(f"league mix: {err}") from None
     if g.regions is not None:
         _need(len(g.regions) > 0 and all(0 <= r < 8 for r in g.regions), "league.regions", g.regions,
               "null or a non-empty list of spawn regions 0..7")

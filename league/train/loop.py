@@ -102,11 +102,14 @@ def _shutdown(collector) -> None:
 
 def train(config: TrainConfig, run_dir: Path, resume: bool = False,
           on_matches: Callable[[list[MatchRecord]], None] | None = None,
-          stop: threading.Event | None = None) -> Counters:
+          stop: threading.Event | None = None,
+          on_update: Callable[[torch.nn.Module, Counters], None] | None = None) -> Counters:
     """Train until ``collector.total_frames``; with ``resume``, continue from the run's newest checkpoint.
 
     ``on_matches`` receives each batch's finished matches (the league
-    records them). Setting ``stop`` (from a signal handler, say) ends the run
+    records them); ``on_update`` is called after each update, before
+    ``on_matches``, with the policy's networks and the counters (the league
+    takes snapshots). Setting ``stop`` (from a signal handler, say) ends the run
     after the update in progress, with a checkpoint. Returns the final counters.
     """
     stop = stop if stop is not None else threading.Event()
@@ -160,6 +163,8 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             speed = Speed(collect=frames / (collected - start), learn=frames / (learned - collected),
                           total=frames / (learned - start))
             training_log.update(counters.frames, counters.updates, stats, speed, matches)
+            if on_update is not None:
+                on_update(run.policy.networks, counters)
             if on_matches is not None:
                 on_matches(matches)
             if time.monotonic() - last_save_time >= config.logger.checkpoint_seconds:

@@ -35,6 +35,8 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from league.bt import load_level
+from league.matchmaking import LATEST_SELF, NUM_REGIONS, OpponentMix, choose_opponent, region_probabilities
+from league.store import LeagueStore
 from league.players import BTPlayer, Player, RandomPlayer
 from models.config import ModelConfig
 from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
@@ -174,12 +176,83 @@ class FixedMixture:
         return Matchup(kind=self.kinds[index], opponent_id=index, player=self._factories[index](), region=region)
 
 
-# league.source -> the class that chooses opponents; the league issue adds its matchmaking here.
-SOURCES = {"fixed": FixedMixture}
+LEARNER_NAME = "learner"  # the learner's player name in the league store
+
+
+class LeagueSource:
+    """Matchmaking over the league store (``league.source: league``).
+
+    At every match start it reads ``league.store`` (RUN_DIR/league.db, which
+    the learner process writes): the registered snapshots and BT levels, and
+    the learner's results against each and per region, read incrementally.
+    ``league.matchmaking.choose_opponent`` picks the opponent with the mix of
+    the config, ``region_probabilities`` the spawn region. ``opponent_id`` is
+    the opponent's player id in the store (the learner's own in mirror
+    matches). Snapshot networks are loaded once per file (snapshots are never
+    altered).
+    """
+
+    def __init__(self, league, model: ModelConfig, decision_hz: float):
+        if not league.store:
+            raise ValueError("league.source=league needs league.store (league/run.py sets RUN_DIR/league.db)")
+        self.store_path = league.store
+        self.mix = OpponentMix(league.latest_self, league.snapshots, league.bt, league.pfsp_weighting)
+        self.region_mode = league.region_mode
+        self.regions = None if league.regions is None else [int(r) for r in league.regions]
+        self.model, self.decision_hz = model, decision_hz
+        self._store = None  # opened in the worker, at the first match
+        self._last_match = 0
+        self._vs: dict[str, list[float]] = {}  # opponent -> [score, games] of the learner
+        self._by_region = np.zeros((NUM_REGIONS, 2))  # region -> [score, games] of the learner
+        self._frozen: dict[str, FrozenPolicy] = {}
+        self._levels: dict = {}
+
+    def _read(self):
+        if self._store is None:
+            self._store = LeagueStore(self.store_path)
+        for m in self._store.matches(where="id > ? AND player_a = ?", args=(self._last_match, LEARNER_NAME)):
+            tally = self._vs.setdefault(m.player_b, [0.0, 0])
+            tally[0] += m.score_a
+            tally[1] += 1
+            self._by_region[m.region] += (m.score_a, 1)
+            self._last_match = m.id
+        return self._store.players()
+
+    def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
+        players = {p.name: p for p in self._read()}
+        snapshots = [p.name for p in players.values() if p.kind == "snapshot"]
+        bts = [p.name for p in players.values() if p.kind == "bt"]
+        # win rates with one virtual draw, so an unplayed opponent counts as even
+        rates = {name: (s + 0.5) / (n + 1) for name, (s, n) in self._vs.items()}
+        name = choose_opponent(snapshots, bts, rates, self.mix, rng)
+        by_region = (self._by_region[:, 0] + 0.5) / (self._by_region[:, 1] + 1)
+        probs = region_probabilities(by_region, self.region_mode)
+        if self.regions is not None:
+            probs = np.array([probs[r] if r in self.regions else 0.0 for r in range(NUM_REGIONS)])
+            probs /= probs.sum()
+        region = int(rng.choice(NUM_REGIONS, p=probs))
+        if name == LATEST_SELF:
+            return Matchup(MIRROR, self._store.player_id(LEARNER_NAME), None, region)
+        record = players[name]
+        if record.kind == "bt":
+            level = self._levels.get(name) or self._levels.setdefault(name, load_level(name))
+            player = BTPlayer(level, self.decision_hz)
+            kind = BT
+        else:
+            if record.path not in self._frozen:
+                self._frozen[record.path] = FrozenPolicy(self.model, record.path)
+            player, kind = PolicyPlayer(self._frozen[record.path]), SNAPSHOT
+        return Matchup(kind, self._store.player_id(name), player, region)
+
+
+# league.source -> the class that chooses opponents.
+SOURCES = {"fixed": FixedMixture, "league": LeagueSource}
 
 
 def make_opponent_source(league, model: ModelConfig, decision_hz: float) -> OpponentSource:
     """The source named by ``league.source``, built from the league config (``LeagueConfig``)."""
+    if league.source == "league":
+        return LeagueSource(league, model, decision_hz)
     return SOURCES[league.source](league.opponents, league.regions, model, decision_hz)
 
 
