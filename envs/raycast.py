@@ -83,6 +83,16 @@ def _dda_start(x, y, dx, dy, cs):
     return ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy
 
 
+@njit(cache=True, inline="always")
+def _level_start(levels, level, cs0, x, y, dx, dy, t):
+    """A walk of pyramid level ``level`` resumed at distance t along the ray:
+    the level's offset and size, then the DDA state with distances from the ray's origin."""
+    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+    ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _dda_start(
+        x + dx * t, y + dy * t, dx, dy, cs0 * (1 << level))
+    return base, ny, nx, ix, iy, step_x, step_y, t_max_x + t, t_max_y + t, t_dx, t_dy
+
+
 @njit(cache=True)
 def segment_hit(top, cs, x0, y0, z0, x1, y1, z1):
     """Fraction in [0, 1] of the segment p0 -> p1 at which it first enters a
@@ -149,11 +159,8 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
         t_end = min(DEPTH_LOD_DISTANCES[level], depth_range)
         if t >= t_end:
             continue
-        base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
-        cs = cs0 * (1 << level)
-        ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _dda_start(x + dx * t, y + dy * t, dx, dy, cs)
-        t_max_x += t
-        t_max_y += t
+        base, ny, nx, ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _level_start(
+            levels, level, cs0, x, y, dx, dy, t)
         while t < t_end:
             if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
                 done = True
@@ -200,11 +207,8 @@ def lidar_ray(tops, kinds, levels, cs0, x, y, dx, dy, z, lidar_range, opp_d):
         t_end = min(LIDAR_LOD_DISTANCES[level], lidar_range)
         if t >= t_end:
             continue
-        base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
-        cs = cs0 * (1 << level)
-        ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _dda_start(x + dx * t, y + dy * t, dx, dy, cs)
-        t_max_x += t
-        t_max_y += t
+        base, ny, nx, ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _level_start(
+            levels, level, cs0, x, y, dx, dy, t)
         while t < t_end:
             if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
                 if 0.0 <= opp_d:

@@ -33,7 +33,7 @@ NUM_AGENTS = 2
  S_SHOTS_STEP, S_SHOTS_TOTAL, S_HITS_TOTAL, S_DMG_TAKEN_TOTAL, S_DMG_DEALT_TOTAL, S_LAST_HIT_TAKEN_T,
  S_LAST_SHOT_T, S_LAST_POSTURE_T, S_PREV_YAW_DELTA, S_SEEN_EVER, S_SEEN_X, S_SEEN_Y, S_SEEN_Z,
  S_SEEN_T, S_HEARD_X, S_HEARD_Y, S_HEARD_Z, S_HEARD_T, S_HEARD_NOW, S_HEARD_COUNT, S_INCOMING_DX,
- S_INCOMING_DY, S_INCOMING_T, S_VISIBLE, S_IN_FOV, S_PART_VIS0, S_PART_VIS1, S_PART_VIS2, S_DIST_PREV,
+ S_INCOMING_DY, S_INCOMING_T, S_VISIBLE, S_PART_VIS0, S_PART_VIS1, S_PART_VIS2, S_DIST_PREV,
  S_TRACK_T, S_HITS_STEP, S_BLIND_SHOTS_STEP, S_POSTURE_SPAM, S_ALIVE, S_FIRED_STEP,
  # navmesh: a path runs, since when, index of the next corner, corners in the path, walking speed
  S_NAV_RUNNING, S_NAV_T0, S_NAV_I, S_NAV_N, S_NAV_SPEED,
@@ -42,8 +42,8 @@ NUM_AGENTS = 2
  # shooting rules: time and angular offset (yaw, pitch) of the last rule-placed shot
  S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH,
  # decisions in a row that a running path made no progress
- S_NAV_STALL) = range(74)
-NUM_STATE = 74
+ S_NAV_STALL) = range(73)
+NUM_STATE = 73
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -83,10 +83,9 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_CROUCH_F, P_PRONE_F, P_ADS_F, P_JUMP_V, P_GRAVITY, P_PITCH_LIMIT, P_MAG, P_RESERVE, P_ROUND_PERIOD,
  P_RELOAD_S, P_RANGE, P_SPREAD, P_SPREAD_SPEED, P_SPREAD_CROUCH, P_SPREAD_PRONE, P_SPREAD_ADS,
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
- P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_CELL, P_MAX_TOP, P_TIMEOUT_S,
- P_AIR_TIME, P_NAVMESH, P_RULES, P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET,
- P_ENGAGE_ANGLE) = range(50)
-NUM_PARAMS = 50
+ P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
+ P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE) = range(48)
+NUM_PARAMS = 48
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -297,7 +296,7 @@ def _spread(st, a, prm):
 
 
 @njit(cache=True)
-def _decide(st, world, a, act, prm, ground, cs):
+def _decide(st, world, a, act, prm):
     """Apply one agent's decision: aim, posture, special, desired velocity."""
     t = world[W_TIME]
     # aim: the body faces the barrel
@@ -542,7 +541,7 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             st[a, c] = 0.0
         n_shot[a] = 0
     for a in range(NUM_AGENTS):
-        jitter_out[a] = _decide(st, world, a, actions[a], prm, ground, cs)
+        jitter_out[a] = _decide(st, world, a, actions[a], prm)
 
     n_sub = int(prm[P_SUBSTEPS])
     dt = prm[P_DT] / n_sub
@@ -651,7 +650,6 @@ def perceive_kernel(st, world, prm, top, cs, track):
         dx, dy = st[b, S_X] - st[a, S_X], st[b, S_Y] - st[a, S_Y]
         dist = math.sqrt(dx * dx + dy * dy)
         in_fov = abs(_wrap(math.atan2(dy, dx) - st[a, S_YAW])) <= half_fov or dist < 1.0
-        st[a, S_IN_FOV] = 1.0 if in_fov else 0.0
         vis = False
         for k in range(3):
             seen = False
@@ -759,8 +757,7 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
     B[B_UNDER_FIRE] = 1.0 if under_fire else 0.0
     B[B_SINCE_HIT] = _age(t, st[a, S_LAST_HIT_TAKEN_T], 10.0)
     B[B_SINCE_SHOT] = _age(t, st[a, S_LAST_SHOT_T], 10.0)
-    air_s = 2.0 * prm[P_JUMP_V] / prm[P_GRAVITY]
-    B[B_AIR] = st[a, S_AIR_TIME] / air_s
+    B[B_AIR] = st[a, S_AIR_TIME] / prm[P_AIR_TIME]
     B[B_EYE] = (ez - z) / 2.0
     B[B_BLOCKED] = st[a, S_BLOCKED]
     B[B_DISP], B[B_DISP + 1] = st[a, S_DISP_F], st[a, S_DISP_L]
@@ -1218,9 +1215,8 @@ class ArenaCore:
         p[P_HEAR_R], p[P_HEAR_ERR] = rf.hearing_radius, rf.hearing_error
         p[P_FOV], p[P_VFOV] = math.radians(c.view_fov_deg), math.radians(c.depth_vfov_deg)
         p[P_VIEW_RANGE], p[P_DEPTH_RANGE], p[P_LIDAR_RANGE] = c.view_range, c.depth_range, c.lidar_range
-        p[P_MAP_W], p[P_MAP_H], p[P_CELL] = m.width, m.height, m.cell_size
+        p[P_MAP_W], p[P_MAP_H] = m.width, m.height
         p[P_MAX_TOP] = float(m.top.max())
-        p[P_TIMEOUT_S] = c.max_steps * c.dt
         p[P_AIR_TIME] = 2.0 * cb.jump_speed / cb.gravity
         ns = c.nsrl
         p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
