@@ -101,13 +101,14 @@ def _shutdown(collector) -> None:
 
 
 def train(config: TrainConfig, run_dir: Path, resume: bool = False,
-          on_matches: Callable[[list[MatchRecord]], None] | None = None,
+          on_matches: Callable[[list[MatchRecord]], dict[str, float] | None] | None = None,
           stop: threading.Event | None = None,
           on_update: Callable[[torch.nn.Module, Counters], None] | None = None) -> Counters:
     """Train until ``collector.total_frames``; with ``resume``, continue from the run's newest checkpoint.
 
     ``on_matches`` receives each batch's finished matches (the league
-    records them); ``on_update`` is called after each update, before
+    records them) and may return scalars ``{tag: value}`` for tensorboard,
+    written at the update's frames; ``on_update`` is called after each update, before
     ``on_matches``, with the policy's networks and the counters (the league
     takes snapshots). Setting ``stop`` (from a signal handler, say) ends the run
     after the update in progress, with a checkpoint. Returns the final counters.
@@ -166,7 +167,8 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             if on_update is not None:
                 on_update(run.policy.networks, counters)
             if on_matches is not None:
-                on_matches(matches)
+                for tag, value in (on_matches(matches) or {}).items():
+                    training_log.scalar(tag, value, counters.frames)
             if time.monotonic() - last_save_time >= config.logger.checkpoint_seconds:
                 training_log.flush()
                 save_checkpoint(checkpoints, run.state_dict(), counters.updates, config.logger.keep_checkpoints)
