@@ -129,6 +129,11 @@ class Policy:
     keys: PolicyKeys
     config: ModelConfig
 
+    def sampling_actor(self) -> ProbabilisticActor:
+        """The actor for collection: the same modules, but it never reads a stored action, so a
+        step's leftover action costs no teacher-forced pass."""
+        return _actor(self.actor.module[0], self.networks, self.keys, teacher_forced=False)
+
     def make_tensordict_primer(self):
         """The ``TensorDictPrimer`` that adds the LSTM state to the env (append with ``InitTracker``)."""
         return self.networks.core.make_tensordict_primer()
@@ -146,6 +151,24 @@ class Policy:
         return loss
 
 
+def _actor(module: TensorDictSequential, networks: PolicyNetworks, keys: PolicyKeys,
+           teacher_forced: bool) -> ProbabilisticActor:
+    """The heads' distribution over ``module``'s features; ``teacher_forced``: it also reads a stored
+    ``action`` (the loss scores it), else it only samples (collection: no teacher-forced pass)."""
+    in_keys = {"features": keys.agent(keys.head_input), "head_masks": keys.observation_part(MASKS_PART)}
+    if teacher_forced:
+        in_keys["action"] = keys.agent(keys.action)
+    return ProbabilisticActor(
+        module,
+        in_keys=in_keys,
+        out_keys=[keys.agent(keys.action)],
+        distribution_class=AutoregressiveMaskedHeads,
+        distribution_kwargs={"heads": networks.heads},
+        return_log_prob=True,
+        log_prob_key=keys.agent(keys.log_prob),
+    )
+
+
 def build_policy(cfg: ModelConfig | None = None, keys: PolicyKeys | None = None) -> Policy:
     """The networks of ``cfg`` wrapped as a ``ProbabilisticActor`` and a value operator at ``keys``."""
     cfg = ModelConfig() if cfg is None else cfg
@@ -158,19 +181,7 @@ def build_policy(cfg: ModelConfig | None = None, keys: PolicyKeys | None = None)
     )
     trunk = TensorDictSequential(encoder, networks.core)
     torso = TensorDictModule(networks.heads, in_keys=[keys.agent(keys.core)], out_keys=[keys.agent(keys.head_input)])
-    actor = ProbabilisticActor(
-        TensorDictSequential(trunk, torso),
-        in_keys={
-            "features": keys.agent(keys.head_input),
-            "head_masks": keys.observation_part(MASKS_PART),
-            "action": keys.agent(keys.action),
-        },
-        out_keys=[keys.agent(keys.action)],
-        distribution_class=AutoregressiveMaskedHeads,
-        distribution_kwargs={"heads": networks.heads},
-        return_log_prob=True,
-        log_prob_key=keys.agent(keys.log_prob),
-    )
+    actor = _actor(TensorDictSequential(trunk, torso), networks, keys, teacher_forced=True)
     value_head = ValueOperator(networks.value_head, in_keys=[keys.agent(keys.core)], out_keys=[keys.agent(keys.value)])
     value = TensorDictSequential(trunk, value_head)
     return Policy(networks=networks, trunk=trunk, actor=actor, value=value, value_head=value_head, keys=keys,

@@ -39,7 +39,7 @@ def acting_policy(policy: Policy) -> TensorDictSequential:
     k = policy.keys
     out = [k.agent(k.action), k.agent(k.log_prob), k.agent(k.value),
            ("next", *k.agent(k.hidden)), ("next", *k.agent(k.cell))]
-    return TensorDictSequential(policy.actor, policy.value_head, selected_out_keys=out)
+    return TensorDictSequential(policy.sampling_actor(), policy.value_head, selected_out_keys=out)
 
 
 def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
@@ -58,7 +58,7 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
         collector = Collector(make_env, actor, num_collectors=c.workers, sync=True,
                               frames_per_batch=config.frames_per_batch, total_frames=-1, cat_results=0,
                               use_buffers=True,
-                              num_threads=torch.get_num_threads(),
+                              num_threads=1,  # one thread per worker: the workers fill the cores
                               weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
     collector.set_seed(seed)
     return collector
