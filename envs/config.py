@@ -92,6 +92,7 @@ class ArenaConfig:
     map_seed: int = 0  # the generated map; same seed, same map
     map_file: Optional[str] = None  # a saved map (docs/map_format.md); overrides map_size and map_seed
     obstacle_density: float = 1.0  # multiplier of the default obstacle counts per area
+    terrain: str = "generated"  # "generated": map_seed's hills and obstacles; "flat": an open level field (shooting range)
     max_steps: int = 3000  # decisions before a draw; 3000 at 10 Hz is 5 min, 24000 a 40-min match
     decision_hz: float = 10.0
     physics_substeps: int = 4  # kinematics, collision and fire are resolved at decision_hz * substeps
@@ -134,6 +135,9 @@ class ArenaConfig:
             need(getattr(self, key) > 0, key, "> 0 metres")
         need(self.render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'")
         need(self.spawn_area in ("region", "map"), "spawn_area", "'region' or 'map'")
+        need(self.terrain in ("generated", "flat"), "terrain", "'generated' or 'flat'")
+        need(self.terrain == "generated" or self.map_file is None, "terrain",
+             "'generated' with a map_file (a saved map has its own terrain)")
         need(self.rifle.magazine >= 1, "rifle.magazine", ">= 1")
         need(self.rifle.rounds_per_minute > 0, "rifle.rounds_per_minute", "> 0")
         need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,

@@ -10,7 +10,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from envs import spaces as sp
-from envs.arena_map import ArenaMap, generate_map, load_map
+from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
 from envs.config import ArenaConfig, make_config
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
@@ -36,10 +36,19 @@ def _cached_map(width: float, height: float, seed: int, density: float) -> Arena
     return generate_map(width=width, height=height, seed=seed, obstacle_density=density)
 
 
+@functools.lru_cache(maxsize=4)
+def _flat_map(width: float, height: float) -> ArenaMap:
+    cs = DEFAULT_CELL_SIZE
+    ground = np.zeros((int(round(height / cs)), int(round(width / cs))), np.float32)
+    return ArenaMap.from_arrays(width, height, cs, ground, np.zeros((0, 7), np.float32))
+
+
 def build_map(config: ArenaConfig) -> ArenaMap:
     if config.map_file:
         return load_map(config.map_file)
     w, h = config.map_size
+    if config.terrain == "flat":
+        return _flat_map(float(w), float(h))
     return _cached_map(float(w), float(h), int(config.map_seed), float(config.obstacle_density))
 
 

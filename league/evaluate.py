@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
         if not curve:
             raise SystemExit(f"{run_dir} has no checkpoints")
         if args.plot:
-            plot_winrate({run_dir.name: curve}, Path(args.plot), args.opponent)
+            plot_winrate({run_dir.name: curve}, Path(args.plot), args.opponent, measure="score (a draw counts half)")
             print(f"wrote {args.plot}")
         return
     results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, **env)

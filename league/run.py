@@ -89,6 +89,11 @@ def main(cfg: DictConfig) -> None:
     stop = threading.Event()
     _stop_after_this_update(stop)
     log.info("run %s: experiment %s, scale %s", run_dir, config.experiment, config.scale)
+    from league.experiments import driver_for
+    driver = driver_for(config.experiment)
+    if driver is not None:  # an experiment of several training runs and measurements (league/experiments/)
+        driver(config, run_dir, stop=stop)
+        return
     if config.league.source != "league":
         train(config, run_dir, resume=config.resume is not None, stop=stop)
         return

@@ -14,3 +14,12 @@ algo:
 logger:
   console_every: 1
   checkpoint_seconds: 15
+paper:                    # the measurements of +experiment=nsrl_vs_rl, a few matches each
+  curve_points: 2
+  eval_matches: 8
+  eval_lanes: 8
+  coverage_matches: 4
+  coverage_max_steps: 200
+  range_distances: [10.0, 40.0]
+  range_episodes: 2
+  range_steps: 60

@@ -102,6 +102,21 @@ class LoggerConfig:
 
 
 @dataclass
+class PaperConfig:
+    """Measurements of the paper's experiments (``+experiment=nsrl_vs_rl``, ``league/experiments/``);
+    unused by plain training runs. Sizes shrink with ``scale`` like the rest."""
+
+    curve_points: int = 6  # snapshots of each arm, evenly over training, in the win-rate curve (plus the start)
+    eval_matches: int = 64  # evaluation matches against the BT per point of the curve
+    eval_lanes: int = 16  # evaluation matches played side by side (one policy batch)
+    coverage_matches: int = 32  # matches with spawns anywhere on the map for the heat maps
+    coverage_max_steps: int = 3000  # their timeout in decisions (3000: 5 minutes)
+    range_distances: List[float] = field(default_factory=lambda: [10.0, 25.0, 50.0])  # metres to the target
+    range_episodes: int = 4  # shooting-range episodes per distance
+    range_steps: int = 200  # decisions per shooting-range episode
+
+
+@dataclass
 class TrainConfig:
     """The whole run: ``python -m league.run`` composes this."""
 
@@ -111,6 +126,7 @@ class TrainConfig:
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     league: LeagueConfig = field(default_factory=LeagueConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    paper: PaperConfig = field(default_factory=PaperConfig)
     experiment: str = "default"  # the experiment's name (set by conf/experiment/*.yaml)
     scale: str = "full"  # the scale preset's name (set by conf/scale/*.yaml)
     seed: int = 0  # seeds the network's initialisation, the minibatch order and every worker's matches
@@ -153,7 +169,8 @@ def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
     league["opponents"] = [OpponentEntry(**entry) for entry in league["opponents"]]
     config = TrainConfig(env=arena, model=model, algo=AlgoConfig(**values.pop("algo")),
                          collector=CollectorConfig(**values.pop("collector")), league=LeagueConfig(**league),
-                         logger=LoggerConfig(**values.pop("logger")), **values)
+                         logger=LoggerConfig(**values.pop("logger")), paper=PaperConfig(**values.pop("paper")),
+                         **values)
     check(config)
     return config
 
@@ -206,6 +223,12 @@ def check(config: TrainConfig) -> None:
     _need(lg.keep_checkpoints >= 2, "logger.keep_checkpoints", lg.keep_checkpoints,
           ">= 2 (a corrupt newest checkpoint falls back to the previous one)")
     _need(lg.console_every >= 1, "logger.console_every", lg.console_every, ">= 1")
+    pp = config.paper
+    for key in ("curve_points", "eval_matches", "eval_lanes", "coverage_matches", "coverage_max_steps",
+                "range_episodes", "range_steps"):
+        _need(getattr(pp, key) >= 1, f"paper.{key}", getattr(pp, key), ">= 1")
+    _need(len(pp.range_distances) > 0 and all(d > 0 for d in pp.range_distances), "paper.range_distances",
+          pp.range_distances, "a non-empty list of distances > 0 metres")
     _need(config.threads >= 0, "threads", config.threads, ">= 0")
     _need(config.device == "cpu" or config.device.startswith("cuda"), "device", config.device,
           "cpu, cuda or cuda:N")
