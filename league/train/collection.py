@@ -11,6 +11,7 @@ passes over the whole batch.
 from __future__ import annotations
 
 import functools
+import os
 
 import torch
 from tensordict.nn import TensorDictSequential
@@ -47,18 +48,59 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
 
     ``actor`` (an :func:`acting_policy`) must live on the CPU. With
     ``workers > 0`` each worker keeps its own copy of the weights, refreshed
-    by ``collector.update_policy_weights_(actor)`` after each update.
+    by ``collector.update_policy_weights_(actor)`` after each update, and
+    tags every frame with the version of the weights that acted
+    (``"policy_version"``: the number of updates pushed since the collector
+    started). ``algo.mode=sync`` waits for every worker and learns while they
+    wait; ``async`` lets each worker collect its next batch while the learner
+    learns from the last one, so a batch arrives from whichever worker is
+    done first and may be a few updates old.
     """
     c = config.collector
     make_env = functools.partial(make_match_env, config.env, c.lanes, config.league, config.model)
-    if c.workers == 0:
+    sync = config.algo.mode == "sync"
+    if c.backend == "ray":
+        collector = _ray_collector(config, make_env, actor, sync)
+    elif c.workers == 0:
         collector = Collector(make_env(seed=seed), actor, frames_per_batch=config.frames_per_batch,
                               total_frames=-1, use_buffers=True)
     else:
-        collector = Collector(make_env, actor, num_collectors=c.workers, sync=True,
-                              frames_per_batch=config.frames_per_batch, total_frames=-1, cat_results=0,
-                              use_buffers=True,
+        collector = Collector(make_env, actor, num_collectors=c.workers, sync=sync,
+                              frames_per_batch=config.frames_per_batch, total_frames=-1, use_buffers=True,
+                              track_policy_version=True,
                               num_threads=1,  # one thread per worker: the workers fill the cores
-                              weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)})
+                              weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+                              **({"cat_results": 0} if sync else {}))
     collector.set_seed(seed)
     return collector
+
+
+def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, sync: bool):
+    """TorchRL's ``RayCollector``: one Ray actor per worker, each a ``Collector`` over ``lanes`` matches.
+
+    The env factory and the acting policy travel to the actors pickled; the
+    opponents are chosen inside them as in local workers (the league source
+    reads ``league.store``, so the run directory must be on a file system
+    every node sees); weights go out through Ray's object store; finished
+    matches come back inside the batches, so the league store is written by
+    the learner alone.
+    """
+    from torchrl.collectors.distributed import RayCollector
+
+    c = config.collector
+    init = {"address": c.ray_address} if c.ray_address else {"num_cpus": c.ray_num_cpus or os.cpu_count()}
+    # log_to_driver off: each actor prints its whole collector otherwise; its errors still reach the learner.
+    init |= {"include_dashboard": False, "log_to_driver": False, "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": "1",
+                                                                      "OMP_NUM_THREADS": "1"}}}
+    return RayCollector([make_env] * c.workers, actor, sync=sync, frames_per_batch=config.frames_per_batch,
+                        # RayCollector counts down from total_frames (-1 would end it at once): endless enough.
+                        total_frames=config.frames_per_batch * 10**12,
+                        ray_init_config=init, remote_configs={"num_cpus": c.ray_cpus_per_worker},
+                        collector_kwargs={"use_buffers": True, "track_policy_version": True})
+
+
+def batches(collector):
+    """The collector's batches as ``[lanes, time]``: a synchronous Ray collector stacks its workers'
+    ``[workers, lanes, time]``; their lanes are joined, as the process backend's ``cat_results`` does."""
+    for data in collector:
+        yield data.flatten(0, 1) if data.batch_dims == 3 else data

@@ -23,6 +23,7 @@ from omegaconf.errors import OmegaConfBaseException
 from envs.config import ArenaConfig, make_config
 from models.config import ModelConfig
 from league.bt import load_level
+from league.elo import BT_ANCHORS
 from league.matchmaking import OpponentMix
 from league.train.opponents import OPPONENT_KINDS, SOURCES
 
@@ -51,6 +52,11 @@ class AlgoConfig:
     adam_eps: float = 1.0e-5
     max_grad_norm: float = 0.5  # gradient clipping by global norm
     shared_trunk: bool = True  # the critic reads the actor's LSTM features (one trunk pass); false: its own pass
+    # sync: on-policy PPO, collection waits for learning; async (IMPALA-style): collection runs ahead of
+    # learning on the previous weights and V-trace corrects the gap (league.train.ppo)
+    mode: str = "sync"
+    vtrace_rho_clip: float = 1.0  # V-trace's clip of the importance weight in the TD target (rho bar)
+    vtrace_c_clip: float = 1.0  # ... and in the trace (c bar)
 
 
 @dataclass
@@ -59,8 +65,15 @@ class CollectorConfig:
 
     workers: int = 2  # collector worker processes (TorchRL, synchronous); 0 collects in the learner process
     lanes: int = 16  # matches each worker plays side by side (one batched env)
-    steps_per_batch: int = 128  # steps of every lane per batch: frames_per_batch = max(workers, 1) * lanes * this
+    steps_per_batch: int = 128  # steps of every lane per batch (TrainConfig.frames_per_batch)
     total_frames: int = 200_000_000  # env steps (frames) of the whole run; a frame is one step of one match
+    # process: worker processes on this machine; ray: TorchRL's RayCollector, one Ray actor per worker
+    backend: str = "process"
+    # ray: the cluster to join ("auto": the one this machine belongs to, "ray://HOST:10001": a remote
+    # head); null starts a local Ray instance of ray_num_cpus CPUs for the run and stops it at the end
+    ray_address: Optional[str] = None
+    ray_num_cpus: int = 0  # CPUs of the local Ray instance; 0: every core of this machine
+    ray_cpus_per_worker: float = 1.0  # CPUs Ray reserves for each worker
 
 
 @dataclass
@@ -88,6 +101,13 @@ class LeagueConfig:
     region_mode: str = "hard"  # hard: regions where the learner wins least more often; uniform
     snapshot_every: int = 100  # updates between snapshots of the learner (source league) ...
     min_snapshots: int = 4  # ... fewer when the run is short: at least this many snapshots per run
+    # fixed-BT curriculum (source league): the BT share plays one level at a time, in this order, moving
+    # up when the learner's win rate on evaluation matches against it reaches curriculum_threshold
+    curriculum: List[str] = field(default_factory=list)  # BT levels, e.g. [bt_easy, bt_medium, bt_hard]; []: none
+    curriculum_threshold: float = 0.7  # evaluation win rate (wins / matches) that moves the level up
+    eval_every: int = 50  # updates between evaluation rounds against the current level ...
+    min_evaluations: int = 4  # ... fewer when the run is short: at least this many rounds per run
+    eval_matches: int = 32  # matches per evaluation round (recorded with purpose eval)
 
 
 @dataclass
@@ -138,8 +158,11 @@ class TrainConfig:
 
     @property
     def frames_per_batch(self) -> int:
+        """Frames of one update: every worker's lanes in sync mode; in async mode each batch is one
+        worker's (the others go on collecting)."""
         c = self.collector
-        return max(c.workers, 1) * c.lanes * c.steps_per_batch
+        workers = max(c.workers, 1) if self.algo.mode == "sync" else 1
+        return workers * c.lanes * c.steps_per_batch
 
 
 def register_schema() -> None:
@@ -191,9 +214,23 @@ def check(config: TrainConfig) -> None:
     _need(a.lr_schedule in ("constant", "linear", "cosine"), "algo.lr_schedule", a.lr_schedule,
           "constant, linear or cosine")
     _need(a.max_grad_norm > 0, "algo.max_grad_norm", a.max_grad_norm, "> 0")
+    _need(a.mode in ("sync", "async"), "algo.mode", a.mode, "sync or async")
+    _need(a.vtrace_rho_clip > 0 and a.vtrace_c_clip > 0, "algo.vtrace_rho_clip", (a.vtrace_rho_clip, a.vtrace_c_clip),
+          "both V-trace clips > 0")
+    _need(a.mode == "sync" or c.workers >= 1, "collector.workers", c.workers,
+          ">= 1 with algo.mode=async (collection runs ahead in worker processes)")
     _need(c.workers >= 0, "collector.workers", c.workers, ">= 0 (0: collect in the learner process)")
     _need(c.lanes >= 1, "collector.lanes", c.lanes, ">= 1")
     _need(c.steps_per_batch >= 1, "collector.steps_per_batch", c.steps_per_batch, ">= 1")
+    _need(c.backend in ("process", "ray"), "collector.backend", c.backend, "process or ray")
+    if c.backend == "ray":
+        _need(c.workers >= 1, "collector.workers", c.workers, ">= 1 with collector.backend=ray")
+        _need(c.ray_num_cpus >= 0 and c.ray_cpus_per_worker > 0, "collector.ray_num_cpus",
+              (c.ray_num_cpus, c.ray_cpus_per_worker), "ray_num_cpus >= 0 and ray_cpus_per_worker > 0")
+        try:
+            import ray  # noqa: F401 - an optional extra
+        except ImportError:
+            raise ConfigError("collector.backend='ray' needs Ray: pip install -e '.[ray]'") from None
     _need(c.total_frames >= config.frames_per_batch, "collector.total_frames", c.total_frames,
           f"at least one batch ({config.frames_per_batch} frames)")
     _need(g.source in SOURCES, "league.source", g.source, f"one of {sorted(SOURCES)}")
@@ -212,6 +249,15 @@ def check(config: TrainConfig) -> None:
     _need(g.region_mode in ("hard", "uniform"), "league.region_mode", g.region_mode, "hard or uniform")
     _need(g.snapshot_every >= 1, "league.snapshot_every", g.snapshot_every, ">= 1")
     _need(g.min_snapshots >= 0, "league.min_snapshots", g.min_snapshots, ">= 0")
+    if g.curriculum:
+        _need(g.source == "league", "league.curriculum", g.curriculum, "[] unless league.source=league")
+        _need(all(level in BT_ANCHORS for level in g.curriculum) and len(set(g.curriculum)) == len(g.curriculum),
+              "league.curriculum", g.curriculum, f"distinct BT levels of the league, from {list(BT_ANCHORS)}")
+        _need(g.bt > 0, "league.bt", g.bt, "> 0 with a curriculum (its share plays the current level)")
+    _need(0.0 <= g.curriculum_threshold <= 1.0, "league.curriculum_threshold", g.curriculum_threshold, "in [0, 1]")
+    _need(g.eval_every >= 1, "league.eval_every", g.eval_every, ">= 1")
+    _need(g.min_evaluations >= 0, "league.min_evaluations", g.min_evaluations, ">= 0")
+    _need(g.eval_matches >= 1, "league.eval_matches", g.eval_matches, ">= 1")
     try:
         OpponentMix(g.latest_self, g.snapshots, g.bt, g.pfsp_weighting)
     except ValueError as err:
@@ -232,3 +278,8 @@ def check(config: TrainConfig) -> None:
     _need(config.threads >= 0, "threads", config.threads, ">= 0")
     _need(config.device == "cpu" or config.device.startswith("cuda"), "device", config.device,
           "cpu, cuda or cuda:N")
+    if config.device.startswith("cuda"):
+        import torch
+
+        _need(torch.cuda.is_available(), "device", config.device,
+              "a CUDA device, but torch sees none here (device=cpu trains on the CPU)")

@@ -5,7 +5,8 @@ Read top to bottom, :func:`train` is the whole algorithm:
     restore the newest checkpoint of the run directory (on resume)
     loop until collector.total_frames:
         collect     a batch of [lanes, steps] matches, the opponents inside the workers
-        prepare     GAE and the learner's sequences (league.train.ppo.learner_sequences)
+                    (algo.mode=async: the workers go on collecting while the learner learns)
+        prepare     GAE (async: V-trace) and the learner's sequences (league.train.ppo.learner_sequences)
         learn       PPO epochs over minibatches of whole sequences
         sync        the new weights to the collector's workers
         log         tensorboard scalars, console progress, finished matches
@@ -27,7 +28,7 @@ from typing import Callable
 import torch
 
 from league.train.checkpoints import list_checkpoints, load_latest, save_checkpoint
-from league.train.collection import acting_policy, make_collector
+from league.train.collection import acting_policy, batches, make_collector
 from league.train.config import TrainConfig
 from league.train.metrics import MatchRecord, Speed, TrainingLog, finished_matches
 from league.train.ppo import PPOLearner, learner_sequences
@@ -92,6 +93,16 @@ def _threads(count: int):
         torch.set_num_threads(before)
 
 
+def policy_lag(data, pushed: int) -> float:
+    """Updates between the weights that acted a batch and the learner's, averaged over its frames.
+
+    ``pushed``: weight updates sent to the workers so far; a frame's ``"policy_version"`` counts those
+    its worker had applied. No tag (collection in the learner process): no lag.
+    """
+    version = data.get("policy_version", None)
+    return 0.0 if version is None else float(pushed - version.double().mean())
+
+
 def _shutdown(collector) -> None:
     """Stop the collector's workers; ones already gone (a Ctrl-C reaches them too) are no error."""
     try:
@@ -135,24 +146,29 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
     # Matches after a resume differ from those of an uninterrupted run: the workers are seeded anew.
     collector = make_collector(config, run.actor, seed=config.seed + 7919 * counters.updates)
     collect_threads = 1 if config.collector.workers == 0 else learner_threads
+    synchronous = config.algo.mode == "sync"
+    pushed = 0  # weight updates sent to this collector's workers (their "policy_version" counts the same)
     last_saved, last_save_time = counters.updates, time.monotonic()
     try:
-        batches = iter(collector)
+        stream = batches(collector)
         while counters.frames < total and not stop.is_set():
             start = time.perf_counter()
             try:
                 with _threads(collect_threads):
-                    data = next(batches)
+                    data = next(stream)
             except RuntimeError:
                 if stop.is_set():  # a Ctrl-C reaches the collector's workers too: they are gone
                     break
                 raise
             collected = time.perf_counter()
-            sequences = learner_sequences(data, run.acting, config.algo)
+            # Async batches were acted by older weights: V-trace re-scores them with the learner's policy.
+            sequences = learner_sequences(data, run.acting if synchronous else run.policy, config.algo)
             stats = run.learner.update(sequences, progress=counters.frames / total)
             run.sync_acting_weights()
+            lag = policy_lag(data, pushed)
             if config.collector.workers > 0:
                 collector.update_policy_weights_(run.actor)
+                pushed += 1
             learned = time.perf_counter()
             frames = data.numel()
             matches = finished_matches(data)
@@ -164,6 +180,7 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             speed = Speed(collect=frames / (collected - start), learn=frames / (learned - collected),
                           total=frames / (learned - start))
             training_log.update(counters.frames, counters.updates, stats, speed, matches)
+            training_log.scalar("speed/policy_lag", lag, counters.frames)
             if on_update is not None:
                 on_update(run.policy.networks, counters)
             if on_matches is not None:

@@ -4,9 +4,15 @@ A collected batch is ``[lanes, time]`` with two seats per step (see
 ``league.train.match_env``). :func:`learner_sequences` turns it into what
 the loss trains on:
 
-1. values and advantages: the value of every step was written by the acting
-   policy; only the last step of each lane needs the value of its next
-   observation (one pass). GAE runs per seat.
+1. values and advantages, per seat along time. Synchronous PPO (``algo.mode
+   = sync``): GAE over the values the acting policy wrote, which are the
+   learner's own; only the last step of each lane needs the value of its
+   next observation (one pass). Asynchronous (``async``, IMPALA-style): the
+   batch was acted by an older policy, so one pass of the learner's policy
+   gives its log-probs of the actions taken and its values, and V-trace
+   (TorchRL's ``vtrace_advantage_estimate``, importance weights clipped at
+   ``vtrace_rho_clip`` and ``vtrace_c_clip``) corrects the gap; the clipped
+   PPO ratio then runs against the behaviour log-probs.
 2. seat-major rows: each (lane, seat) becomes one row ``[lanes * 2, time]``
    with a single-agent group dim, so seats are trained apart.
 3. the learner's steps only: in each row the steps where the seat was the
@@ -33,7 +39,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.modules import set_recurrent_mode
-from torchrl.objectives.value.functional import generalized_advantage_estimate
+from torchrl.objectives.value.functional import generalized_advantage_estimate, vtrace_advantage_estimate
 
 from envs.spaces import HEAD_NAMES
 from league.train.config import AlgoConfig
@@ -51,19 +57,22 @@ def _step_keys(policy: Policy) -> list:
 
 @torch.no_grad()
 def bootstrap_values(data: TensorDictBase, policy: Policy) -> torch.Tensor:
-    """The value of the observation after each lane's last step, ``[lanes, seats, 1]``."""
+    """The value of the observation after each lane's last step, ``[lanes, seats, 1]``, on ``data``'s device."""
     k = policy.keys
     last = data.get("next")[:, -1]
     td = last.select(*[k.observation_part(p) for p in ENCODED_PARTS], k.agent(k.hidden), k.agent(k.cell))
     td.set(k.is_init, torch.zeros(*last.batch_size, 1, dtype=torch.bool))
-    return policy.value(td).get(k.agent(k.value))
+    return policy.value(td.to(_device(policy))).get(k.agent(k.value)).to(data.device)
 
 
-def learner_sequences(data: TensorDictBase, policy: Policy, algo: AlgoConfig) -> TensorDict:
-    """The learner's steps of a collected batch as padded sequences ``[n, sequence_length]`` (module doc)."""
+def _device(policy: Policy) -> torch.device:
+    return next(policy.networks.parameters()).device
+
+
+def gae_targets(data: TensorDictBase, policy: Policy, algo: AlgoConfig):
+    """Synchronous PPO: ``(advantage, value_target, value)`` ``[lanes, T, seats, 1]`` by GAE over the
+    collected values (the acting policy is the learner's)."""
     k = policy.keys
-    lanes, steps = data.batch_size
-    seats = data.get(("player", "learner")).shape[2]
     value = data.get(k.agent(k.value))
     next_value = torch.cat([value[:, 1:], bootstrap_values(data, policy).unsqueeze(1)], dim=1)
     end = data.get(("next", "terminated")).unsqueeze(2).expand_as(value)
@@ -71,12 +80,56 @@ def learner_sequences(data: TensorDictBase, policy: Policy, algo: AlgoConfig) ->
     advantage, value_target = generalized_advantage_estimate(
         algo.gamma, algo.gae_lambda, value, next_value, data.get(("next", *k.agent("reward"))), done, end,
         time_dim=1)
+    return advantage, value_target, value
+
+
+@torch.no_grad()
+def vtrace_targets(data: TensorDictBase, policy: Policy, algo: AlgoConfig):
+    """Asynchronous: ``(advantage, value_target, value)`` ``[lanes, T, seats, 1]`` by V-trace, with the
+    learner's ``policy`` re-scoring the behaviour policy's actions and valuing every step."""
+    k = policy.keys
+    td = data.select(*_step_keys(policy), k.is_init).to(_device(policy))
+    with set_recurrent_mode(True):  # time is the batch's last dim; the LSTM starts from the stored state
+        log_pi = policy.actor.get_dist(td).log_prob(td.get(k.agent(k.action))).unsqueeze(-1).to(data.device)
+        value = policy.value_head(td).get(k.agent(k.value)).to(data.device)
+    next_value = torch.cat([value[:, 1:], bootstrap_values(data, policy).unsqueeze(1)], dim=1)
+    end = data.get(("next", "terminated")).unsqueeze(2).expand_as(value)
+    done = data.get(("next", "done")).unsqueeze(2).expand_as(value)
+    advantage, value_target = vtrace(algo, log_pi, data.get(k.agent(k.log_prob)).unsqueeze(-1), value, next_value,
+                                     data.get(("next", *k.agent("reward"))), done, end)
+    return advantage, value_target, value
+
+
+def vtrace(algo: AlgoConfig, log_pi: torch.Tensor, log_mu: torch.Tensor, value: torch.Tensor,
+           next_value: torch.Tensor, reward: torch.Tensor, done: torch.Tensor, terminated: torch.Tensor):
+    """V-trace's policy-gradient advantage and value target, every input ``[lanes, T, seats, 1]``.
+
+    With ``rho_t = min(rho_clip, pi/mu)``, ``c_t = min(c_clip, pi/mu)`` and
+    ``delta_t = rho_t (r_t + gamma V(s_t+1) - V(s_t))``: ``vs_t = V(s_t) + delta_t
+    + gamma c_t (vs_t+1 - V(s_t+1))`` and the advantage ``rho_t (r_t + gamma vs_t+1 - V(s_t))``;
+    nothing flows back across a ``done``.
+    """
+    return vtrace_advantage_estimate(algo.gamma, log_pi, log_mu, value, next_value, reward, done, terminated,
+                                     rho_thresh=algo.vtrace_rho_clip, c_thresh=algo.vtrace_c_clip, time_dim=1)
+
+
+def learner_sequences(data: TensorDictBase, policy: Policy, algo: AlgoConfig) -> TensorDict:
+    """The learner's steps of a collected batch as padded sequences ``[n, sequence_length]`` (module doc).
+
+    ``policy``: in sync mode the acting policy (whose values the batch holds), in async mode the
+    learner's (V-trace re-scores the batch with it)."""
+    k = policy.keys
+    lanes, steps = data.batch_size
+    seats = data.get(("player", "learner")).shape[2]
+    targets = vtrace_targets if algo.mode == "async" else gae_targets
+    advantage, value_target, value = targets(data, policy, algo)
 
     def seat_major(x: torch.Tensor) -> torch.Tensor:  # [lanes, T, seats, ...] -> [lanes * seats * T, 1, ...]
         return x.transpose(1, 2).reshape(lanes * seats * steps, 1, *x.shape[3:])
 
     flat = TensorDict({key: seat_major(data.get(key)) for key in _step_keys(policy)},
                       batch_size=[lanes * seats * steps])
+    flat.set(k.agent(k.value), seat_major(value))  # async: the learner's values, for explained variance
     flat.set(k.agent("advantage"), seat_major(advantage))
     flat.set(k.agent("value_target"), seat_major(value_target))
     flat.set(k.is_init, data.get(k.is_init).unsqueeze(1).expand(lanes, seats, steps, 1).reshape(-1, 1))
