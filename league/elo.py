@@ -7,6 +7,9 @@ chained self-play ratings inflate; the batch rating is therefore the one the
 leaderboard shows: a Bradley-Terry maximum-likelihood fit over every match
 (a draw counts half a win for each side), anchored the same way, with
 bootstrap 95% intervals from resampled match histories.
+
+A match of a player against itself (mirror self-play) says nothing about its
+strength: it is kept in the history but never rated.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import numpy as np
 
 ELO_SCALE = 400.0 / math.log(10.0)  # rating points per unit of log-strength
 DEFAULT_RATING = 1000.0
+# The behaviour-tree levels' fixed ratings: the scale's reference points in every run.
+BT_ANCHORS = {"bt_easy": 800.0, "bt_medium": 1000.0, "bt_hard": 1200.0}
 # A virtual draw of every player against a player of DEFAULT_RATING keeps the
 # fit finite for players that never lost (or never won).
 PRIOR_DRAWS = 1.0
@@ -48,14 +53,37 @@ class MatchResult:
     b: str
     score_a: float
 
+    @property
+    def rated(self) -> bool:
+        """False for a player against itself: such a match moves no rating."""
+        return self.a != self.b
+
+
+def replay_online(results: Iterable[MatchResult], anchors: Mapping[str, float] | None = None,
+                  k: float = 16.0) -> dict[str, float]:
+    """The online ratings after ``results`` in order, every player starting at
+    DEFAULT_RATING (an anchored one at its anchor): what a store that applied
+    :func:`online_update` after each match holds."""
+    anchors = dict(anchors or {})
+    ratings: dict[str, float] = {}
+    for r in results:
+        for name in (r.a, r.b):
+            ratings.setdefault(name, anchors.get(name, DEFAULT_RATING))
+        if r.rated:
+            ratings[r.a], ratings[r.b] = online_update(ratings[r.a], ratings[r.b], r.score_a, k,
+                                                       r.a in anchors, r.b in anchors)
+    return ratings
+
 
 def fit_ratings(results: Sequence[MatchResult], anchors: Mapping[str, float] | None = None,
                 players: Iterable[str] = (), iterations: int = 2000, tol: float = 1e-9) -> dict[str, float]:
     """Bradley-Terry maximum-likelihood Elo ratings of every player in results
     (and of ``players`` with no matches), anchored players fixed.
 
-    Minorise-maximise iterations (Hunter 2004) on strengths gamma = e^(R / scale)."""
+    Minorise-maximise iterations (Hunter 2004) on strengths gamma = e^(R / scale).
+    Matches of a player against itself are left out."""
     anchors = dict(anchors or {})
+    results = [r for r in results if r.rated]
     names = sorted(set(players) | {r.a for r in results} | {r.b for r in results} | set(anchors))
     if not names:
         return {}
@@ -91,12 +119,12 @@ def bootstrap_intervals(results: Sequence[MatchResult], anchors: Mapping[str, fl
                         samples: int = 200, seed: int = 0, level: float = 0.95) -> dict[str, tuple[float, float]]:
     """Per player the (low, high) interval of the batch rating over match
     histories resampled with replacement."""
+    results = [r for r in results if r.rated]
     if not results:
         return {}
     rng = np.random.default_rng(seed)
     players = {r.a for r in results} | {r.b for r in results}
     draws: dict[str, list[float]] = {p: [] for p in players}
-    results = list(results)
     for _ in range(samples):
         pick = rng.integers(len(results), size=len(results))
         fit = fit_ratings([results[i] for i in pick], anchors, players=players, iterations=400, tol=1e-6)

@@ -6,7 +6,7 @@ is given (the ghost-trainer split of ML-Agents).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -68,6 +68,28 @@ def choose_opponent(snapshots: Sequence[str], bt_levels: Sequence[str], win_rate
         return pool[0]
     probs = pfsp_probabilities([win_rate.get(name, 0.5) for name in pool], mix.pfsp_weighting)
     return pool[rng.choice(len(pool), p=probs)]
+
+
+@dataclass(frozen=True)
+class LeagueView:
+    """What matchmaking reads of the league: its state as of one published version."""
+
+    snapshots: tuple[str, ...] = ()  # the learner's past snapshots
+    bt_levels: tuple[str, ...] = ()  # the BT levels to play (the current one alone in a curriculum)
+    win_rate: Mapping[str, float] = field(default_factory=dict)  # the learner's score rate against each
+    region_win_rate: tuple[float, ...] = (0.5,) * NUM_REGIONS  # the learner's score rate in each region
+
+
+def choose_matchup(view: LeagueView, mix: OpponentMix, region_mode: str, regions: Sequence[int] | None,
+                   rng: np.random.Generator) -> tuple[str, int]:
+    """(opponent, spawn region) of the next match: ``choose_opponent``, then a region from
+    ``region_probabilities`` restricted to ``regions`` (None: all eight)."""
+    name = choose_opponent(view.snapshots, view.bt_levels, view.win_rate, mix, rng)
+    probs = region_probabilities(view.region_win_rate, region_mode)
+    if regions is not None:
+        probs = np.where(np.isin(np.arange(NUM_REGIONS), list(regions)), probs, 0.0)
+        probs /= probs.sum()
+    return name, int(rng.choice(NUM_REGIONS, p=probs))
 
 
 def region_probabilities(win_rate_by_region: Sequence[float], mode: str = "hard") -> np.ndarray:

@@ -4,7 +4,9 @@
 
 Reads RUN_DIR/league.db (safe while the run is still writing it), fits the
 batch ratings over every match with bootstrap intervals, prints the table,
-and writes RUN_DIR/leaderboard.md and RUN_DIR/elo.png.
+and writes RUN_DIR/leaderboard.md and RUN_DIR/elo.png. Mirror matches (the
+learner against itself) are in the history but not in the table: they rate
+nobody.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ class Row:
 
 def leaderboard(players: list[PlayerRecord], matches: list[MatchRecord], bootstrap: int = 200,
                 seed: int = 0) -> list[Row]:
-    """One row per player, best batch rating first."""
+    """One row per player, best batch rating first; mirror matches left out."""
+    matches = [m for m in matches if m.rated]
     anchors = {p.name: p.anchored_rating for p in players if p.anchored}
     results = [m.as_result() for m in matches]
     ratings = fit_ratings(results, anchors, players=[p.name for p in players])
@@ -61,7 +64,7 @@ def leaderboard(players: list[PlayerRecord], matches: list[MatchRecord], bootstr
     return sorted(rows, key=lambda r: -r.rating)
 
 
-def markdown(rows: list[Row]) -> str:
+def markdown(rows: list[Row], mirror_matches: int = 0) -> str:
     bts = list(rows[0].vs_bt) if rows else []
     head = ["player", "kind", "Elo", "95% interval", "games", "W/D/L"] + [f"vs {b}" for b in bts]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
@@ -71,6 +74,8 @@ def markdown(rows: list[Row]) -> str:
                  str(r.games), f"{r.wins}/{r.draws}/{r.losses}"]
         cells += ["-" if r.vs_bt[b] is None else f"{100 * r.vs_bt[b]:.0f}%" for b in bts]
         lines.append("| " + " | ".join(cells) + " |")
+    if mirror_matches:
+        lines.append(f"\n{mirror_matches} mirror matches (the learner against itself, not rated).")
     return "\n".join(lines) + "\n"
 
 
@@ -108,7 +113,7 @@ def report(run_dir: str | Path, bootstrap: int = 200) -> list[Row]:
     with LeagueStore(db) as store:
         players, matches = store.players(), store.matches()
     rows = leaderboard(players, matches, bootstrap=bootstrap)
-    (run_dir / "leaderboard.md").write_text(markdown(rows))
+    (run_dir / "leaderboard.md").write_text(markdown(rows, sum(not m.rated for m in matches)))
     plot_ratings(rows, run_dir / "elo.png")
     return rows
 

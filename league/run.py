@@ -23,8 +23,6 @@ from league.train.config import ConfigError, TrainConfig, register_schema, to_tr
 
 log = logging.getLogger("league.run")
 CONFIG_FILE = "config.yaml"
-DB_NAME = "league.db"  # the league store in the run directory (league.report reads it)
-BT_LEVELS = {"bt_easy": 800.0, "bt_medium": 1000.0, "bt_hard": 1200.0}  # anchored ratings
 
 register_schema()
 # hydra.run.dir: the run to resume, else a fresh directory (conf/config.yaml).
@@ -107,57 +105,20 @@ def main(cfg: DictConfig) -> None:
 
 
 def open_league(config: TrainConfig, run_dir: Path):
-    """The run's league store (RUN_DIR/league.db, kept on resume) with the learner and the BT levels
-    registered; ``config.league.store`` points the workers' LeagueSource at it."""
-    from league.store import LeagueStore
-    from league.train.opponents import LEARNER_NAME
+    """The run's league store (RUN_DIR/league.db, kept on resume); see ``league.manager.open_league``."""
+    from league.manager import open_league as open_store
 
-    path = run_dir / DB_NAME
-    config.league.store = str(path.resolve())
-    store = LeagueStore(path)
-    if store.player(LEARNER_NAME) is None:
-        store.add_player(LEARNER_NAME, "learner", meta={"experiment": config.experiment})
-    for name, rating in BT_LEVELS.items():
-        store.add_player(name, "bt", anchored_rating=rating)  # identical BT levels: no-op on resume
-    return store
+    return open_store(config, run_dir)
 
 
-def league_hooks(config: TrainConfig, run_dir: Path, store):
-    """``on_update``: a snapshot every ``league.snapshot_every`` updates, or more often in a run too
-    short for ``league.min_snapshots`` of them (saved, then registered);
-    ``on_matches``: each finished match against a snapshot or a BT level into the store (mirror
-    matches, the learner against itself, are not rated)."""
-    from models.snapshots import save_policy_weights
-    from league.train.opponents import LEARNER_NAME, MIRROR
+def league_hooks(config: TrainConfig, run_dir: Path, store, evaluator=None):
+    """``train()``'s ``on_update`` and ``on_matches`` for a league run: snapshots, curriculum evaluation
+    rounds, every match into the store, the league published between batches, tensorboard scalars
+    (``league.manager.LeagueManager``)."""
+    from league.manager import LeagueManager
 
-    snapshots = run_dir / "snapshots"
-    snapshots.mkdir(exist_ok=True)
-    frames = [0]
-    updates = config.collector.total_frames // config.frames_per_batch
-    every = max(1, min(config.league.snapshot_every, updates // max(config.league.min_snapshots, 1)))
-    scores = {1: 1.0, 0: 0.5, -1: 0.0}
-
-    def on_update(networks, counters) -> None:
-        frames[0] = counters.frames
-        if counters.updates % every:
-            return
-        name = f"snap-{counters.updates}"
-        if store.player(name) is not None:  # taken before a kill, replayed on resume: never altered
-            return
-        path = snapshots / f"{name}.pt"
-        save_policy_weights(networks, path)
-        store.add_player(name, "snapshot", frames=counters.frames, parent=LEARNER_NAME, path=str(path.resolve()))
-        log.info("snapshot %s at %d frames", name, counters.frames)
-
-    def on_matches(matches) -> None:
-        for m in matches:
-            if m.opponent_kind == MIRROR:
-                continue
-            store.record_match(LEARNER_NAME, store.player_name(m.opponent_id), scores[m.outcome],
-                               side_a=m.learner_slot, region=m.region, length=m.steps, frames=frames[0],
-                               seed=m.seed, purpose="train")
-
-    return on_update, on_matches
+    manager = LeagueManager(config, run_dir, store, evaluator)
+    return manager.on_update, manager.on_matches
 
 
 if __name__ == "__main__":

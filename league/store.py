@@ -4,7 +4,16 @@ Tables: ``players`` (every learner, snapshot, behaviour tree and baseline,
 with its online rating), ``matches`` (who played whom, from which spawn slot,
 in which region, the result, length, frames trained at the time, seed, and
 whether it was a training or an evaluation match) and ``state`` (small
-key-value facts such as the curriculum's current level).
+key-value facts such as the curriculum's current level). A match of a player
+against itself (mirror self-play: ``player_a == player_b``) is kept in the
+history and moves no rating.
+
+The learner process **publishes** the league between batches
+(:meth:`LeagueStore.publish`): a numbered version that marks the last player
+and the last match written so far. Readers that matter for reproducibility
+(the collector workers' matchmaking) read the league as of the published
+version, never what has been written since, so what they see does not
+depend on when they read.
 
 Each write is one transaction, and the database runs in WAL mode: a run
 killed at any moment leaves a database that opens with every committed match,
@@ -17,14 +26,15 @@ import json
 import sqlite3
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from league.elo import DEFAULT_RATING, MatchResult, online_update
+from league.elo import DEFAULT_RATING, MatchResult, online_update, replay_online
 
 PLAYER_KINDS = ("learner", "snapshot", "bt", "random")
 MATCH_PURPOSES = ("train", "eval")
+PUBLISHED = "published"  # state key of the latest published version
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS players (
@@ -88,6 +98,22 @@ class MatchRecord:
     def as_result(self) -> MatchResult:
         return MatchResult(self.player_a, self.player_b, self.score_a)
 
+    @property
+    def rated(self) -> bool:
+        """False for a mirror match (a player against itself)."""
+        return self.player_a != self.player_b
+
+
+@dataclass(frozen=True)
+class Published:
+    """One published version of the league: everything up to these marks."""
+
+    version: int  # 1, 2, ... in the order of publishing
+    update: int  # the learner's update count when it published
+    players: int  # the last player rowid then (players are only ever added)
+    matches: int  # the last match id then
+    facts: dict  # what else the learner published with it (e.g. the curriculum level)
+
 
 class LeagueStore:
     """Players, matches and league state in ``path`` (created when missing)."""
@@ -150,11 +176,18 @@ class LeagueStore:
                                "FROM players WHERE name = ?", (name,)).fetchone()
         return None if row is None else _player(row)
 
-    def players(self, kind: str | None = None) -> list[PlayerRecord]:
-        query = "SELECT name, kind, frames, parent, path, anchored_rating, rating, meta FROM players"
-        rows = self._db.execute(query + (" WHERE kind = ?" if kind else "") + " ORDER BY created, name",
-                                (kind,) if kind else ()).fetchall()
-        return [_player(r) for r in rows]
+    def players(self, kind: str | None = None, through: int | None = None) -> list[PlayerRecord]:
+        """Every player (of ``kind``) in the order registered; with ``through``, those of rowid <= it."""
+        clauses, params = [], []
+        if kind:
+            clauses.append("kind = ?")
+            params.append(kind)
+        if through is not None:
+            clauses.append("rowid <= ?")
+            params.append(int(through))
+        query = ("SELECT name, kind, frames, parent, path, anchored_rating, rating, meta FROM players"
+                 + (" WHERE " + " AND ".join(clauses) if clauses else "") + " ORDER BY rowid")
+        return [_player(r) for r in self._db.execute(query, params).fetchall()]
 
     def player_id(self, name: str) -> int | None:
         """The player's SQLite rowid: a stable integer id (a match's opponent_id in training)."""
@@ -169,7 +202,7 @@ class LeagueStore:
 
     def record_match(self, player_a: str, player_b: str, score_a: float, *, side_a: int, region: int, length: int,
                      frames: int, seed: int, purpose: str = "train") -> MatchRecord:
-        """Store a match and move both online ratings, in one transaction."""
+        """Store a match and move both online ratings (none for a player against itself), in one transaction."""
         if purpose not in MATCH_PURPOSES:
             raise ValueError(f"match purpose {purpose!r}, expected one of {MATCH_PURPOSES}")
         if score_a not in (0.0, 0.5, 1.0):
@@ -181,17 +214,21 @@ class LeagueStore:
         with self._transaction():
             # ratings read inside the write lock: no other writer moves them in between
             a, b = self.player(player_a), self.player(player_b)
-            ra, rb = online_update(a.rating, b.rating, score_a, self.k_factor, a.anchored, b.anchored)
             cur = self._db.execute(
                 "INSERT INTO matches (player_a, player_b, side_a, region, score_a, length, frames, seed, purpose, "
                 "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (player_a, player_b, int(side_a), int(region), float(score_a), int(length), int(frames), int(seed),
                  purpose, time.time()))
-            self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (ra, player_a))
-            self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (rb, player_b))
+            if player_a != player_b:
+                ra, rb = online_update(a.rating, b.rating, score_a, self.k_factor, a.anchored, b.anchored)
+                self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (ra, player_a))
+                self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (rb, player_b))
         return self.matches(where="id = ?", args=(cur.lastrowid,))[0]
 
-    def matches(self, purpose: str | None = None, where: str | None = None, args: Iterable[Any] = ()) -> list[MatchRecord]:
+    def matches(self, purpose: str | None = None, where: str | None = None, args: Iterable[Any] = (),
+                last: int | None = None) -> list[MatchRecord]:
+        """Matches in the order played (of ``purpose``, filtered by the SQL ``where`` with ``args``);
+        with ``last``, only the latest that many."""
         clauses, params = [], list(args)
         if where:
             clauses.append(where)
@@ -199,8 +236,18 @@ class LeagueStore:
             clauses.append("purpose = ?")
             params.append(purpose)
         query = ("SELECT id, player_a, player_b, side_a, region, score_a, length, frames, seed, purpose FROM matches"
-                 + (" WHERE " + " AND ".join(clauses) if clauses else "") + " ORDER BY id")
-        return [MatchRecord(*row) for row in self._db.execute(query, params).fetchall()]
+                 + (" WHERE " + " AND ".join(clauses) if clauses else ""))
+        if last is not None:
+            query = f"SELECT * FROM ({query} ORDER BY id DESC LIMIT {int(last)})"
+        return [MatchRecord(*row) for row in self._db.execute(query + " ORDER BY id", params).fetchall()]
+
+    def replayed_ratings(self) -> dict[str, float]:
+        """Every player's online rating recomputed from the match history in order: equal to the stored
+        ratings when each match moved them exactly once."""
+        players = self.players()
+        replayed = replay_online([m.as_result() for m in self.matches()],
+                                 {p.name: p.anchored_rating for p in players if p.anchored}, self.k_factor)
+        return {p.name: replayed.get(p.name, p.anchored_rating if p.anchored else DEFAULT_RATING) for p in players}
 
     # -- state ---------------------------------------------------------------------
 
@@ -210,8 +257,29 @@ class LeagueStore:
 
     def set_state(self, key: str, value: Any) -> None:
         with self._transaction():
-            self._db.execute("INSERT INTO state (key, value) VALUES (?, ?) "
-                             "ON CONFLICT(key) DO UPDATE SET value = excluded.value", (key, json.dumps(value)))
+            self._set_state(key, value)
+
+    def _set_state(self, key: str, value: Any) -> None:
+        self._db.execute("INSERT INTO state (key, value) VALUES (?, ?) "
+                         "ON CONFLICT(key) DO UPDATE SET value = excluded.value", (key, json.dumps(value)))
+
+    # -- published versions ----------------------------------------------------------
+
+    def publish(self, update: int, **facts: Any) -> Published:
+        """Mark everything written so far as the league's next version (with ``facts``, JSON values)."""
+        with self._transaction():
+            last = self.published()
+            players = self._db.execute("SELECT COALESCE(MAX(rowid), 0) FROM players").fetchone()[0]
+            matches = self._db.execute("SELECT COALESCE(MAX(id), 0) FROM matches").fetchone()[0]
+            published = Published(version=(last.version if last else 0) + 1, update=int(update),
+                                  players=int(players), matches=int(matches), facts=dict(facts))
+            self._set_state(PUBLISHED, asdict(published))
+        return published
+
+    def published(self) -> Published | None:
+        """The latest published version; None before the first."""
+        value = self.get_state(PUBLISHED)
+        return None if value is None else Published(**value)
 
 
 def _player(row) -> PlayerRecord:

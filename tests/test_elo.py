@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from league.elo import MatchResult, bootstrap_intervals, expected_score, fit_ratings, online_update
+from league.elo import (
+    MatchResult, bootstrap_intervals, expected_score, fit_ratings, online_update, replay_online,
+)
 
 
 def test_expected_score_is_the_logistic_of_the_rating_gap():
@@ -77,3 +79,17 @@ def test_batch_fit_does_not_depend_on_the_order_of_play():
 def test_an_unbeaten_player_gets_a_finite_rating():
     fit = fit_ratings([MatchResult("a", "b", 1.0)] * 20)
     assert np.isfinite(fit["a"]) and fit["a"] > fit["b"]
+
+
+def test_a_player_against_itself_is_not_rated():
+    results = [MatchResult("a", "b", 1.0), MatchResult("a", "b", 0.0), MatchResult("a", "b", 1.0)]
+    with_mirror = results + [MatchResult("a", "a", 1.0)] * 10
+    assert fit_ratings(with_mirror) == fit_ratings(results)
+    assert replay_online(with_mirror) == replay_online(results)
+
+
+def test_replay_online_chains_the_online_updates_from_the_start_ratings():
+    a, b = online_update(1000.0, 800.0, 1.0, 16.0, False, True)
+    a, b = online_update(a, b, 0.5, 16.0, False, True)
+    ratings = replay_online([MatchResult("a", "bt", 1.0), MatchResult("a", "bt", 0.5)], anchors={"bt": 800.0})
+    assert ratings == {"a": a, "bt": 800.0}

@@ -1,41 +1,147 @@
-"""The league end to end: ``python -m league.run +experiment=selfplay scale=smoke`` in a
-subprocess takes snapshots, plays them and the BT levels in several regions through the
-league store's matchmaking, and ``league.report`` lists them."""
+"""The league end to end, ``python -m league.run`` in a subprocess:
+
+- ``+experiment=selfplay scale=smoke`` takes snapshots, plays them and the BT levels in several regions
+  through the league store's matchmaking, records every match (mirror ones too), writes the league's
+  tensorboard scalars, and ``league.report`` lists them;
+- ``+experiment=bt_curriculum`` moves up the BT levels on evaluation rounds;
+- a league run killed with SIGKILL and resumed keeps its players, its history and its ratings.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import pytest
+
+from league.elo import BT_ANCHORS, fit_ratings
 from league.report import report
 from league.store import LeagueStore
 
 ROOT = Path(__file__).resolve().parents[1]
+# shorter matches than the smoke scale's 200 steps: more of them, so every kind is drawn
+SMOKE = ["scale=smoke", "env.max_steps=50", "logger.progress_bar=false"]
+
+
+def league_run(*args: str) -> list[str]:
+    return [sys.executable, "-m", "league.run", *args]
+
+
+def finish(command: list[str], timeout: float = 240) -> None:
+    result = subprocess.run(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            timeout=timeout)
+    assert result.returncode == 0, result.stdout[-3000:]
+
+
+def scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run_dir / "tensorboard"), size_guidance={"scalars": 0})
+    events.Reload()
+    return {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
 
 
 def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tmp_path):
     run_dir = tmp_path / "run"
-    # shorter matches than the smoke scale's 200 steps: more of them, so every kind is drawn
-    result = subprocess.run([sys.executable, "-m", "league.run", "+experiment=selfplay", "scale=smoke",
-                             "env.max_steps=50", f"hydra.run.dir={run_dir}"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, timeout=240)
-    assert result.returncode == 0, result.stdout[-3000:]
+    finish(league_run("+experiment=selfplay", *SMOKE, f"hydra.run.dir={run_dir}"))
     with LeagueStore(run_dir / "league.db") as store:
         players = {p.name: p for p in store.players()}
         matches = store.matches(purpose="train")
+        published = store.published()
     snapshots = [p for p in players.values() if p.kind == "snapshot"]
     assert len(snapshots) >= 2
     assert all(Path(p.path).is_file() and p.parent == "learner" and p.frames > 0 for p in snapshots)
-    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == {
-        "bt_easy": 800.0, "bt_medium": 1000.0, "bt_hard": 1200.0}
+    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == BT_ANCHORS
     assert all(m.player_a == "learner" for m in matches)
     against = {players[m.player_b].kind for m in matches}
-    assert {"snapshot", "bt"} <= against
+    assert against == {"learner", "snapshot", "bt"}  # the learner: mirror matches, recorded and unrated
     assert len({m.region for m in matches}) > 1
+    assert published.update == 10 and published.matches == matches[-1].id
     rows = {r.player.name: r for r in report(run_dir, bootstrap=20)}
     assert set(rows) == set(players)
-    played = {m.player_b for m in matches}
-    assert all(rows[name].games > 0 for name in played)
-    assert rows["learner"].games == len(matches)
+    assert all(rows[name].games > 0 for name in {m.player_b for m in matches if m.rated})
+    assert rows["learner"].games == sum(m.rated for m in matches)
     assert (run_dir / "leaderboard.md").is_file() and (run_dir / "elo.png").is_file()
+    logged = scalars(run_dir)
+    assert [step for step, _ in logged["league/elo_learner"]] == [256 * u for u in range(1, 11)]
+    assert logged["league/elo_learner"][-1][1] == pytest.approx(players["learner"].rating)
+    assert {"mix/kind_mirror", "mix/kind_snapshot", "mix/kind_bt", "mix/bt_easy"} <= set(logged)
+    assert any(tag.startswith("mix/snap-") for tag in logged)
+    assert any(tag.startswith("region/win_rate_") for tag in logged)
+
+
+def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_passes(tmp_path):
+    run_dir = tmp_path / "run"
+    # threshold 0: every round passes, so the smoke run's five rounds (updates 2, 4, ..., 10) climb to the top
+    finish(league_run("+experiment=bt_curriculum", *SMOKE, "league.curriculum_threshold=0.0",
+                      "league.eval_matches=4", f"hydra.run.dir={run_dir}"))
+    with LeagueStore(run_dir / "league.db") as store:
+        evals = store.matches(purpose="eval")
+        train = store.matches(purpose="train")
+        assert store.get_state("curriculum_level") == "bt_hard"
+    rounds = [evals[i:i + 4] for i in range(0, len(evals), 4)]
+    assert [{m.player_b for m in r} for r in rounds] == [{"bt_easy"}, {"bt_medium"}] + [{"bt_hard"}] * 3
+    assert [r[0].frames for r in rounds] == [512, 1024, 1536, 2048, 2560]
+    assert {m.player_b for m in train} <= {"bt_easy", "bt_medium", "bt_hard"}
+    medium = [m.id for m in train if m.player_b == "bt_medium"]
+    assert not medium or min(medium) > rounds[0][-1].id  # bt_medium only once the first round has passed
+    logged = scalars(run_dir)
+    assert [v for _, v in logged["curriculum/level"]] == [0, 1, 1, 2, 2, 2, 2, 2, 2, 2]
+    assert [step for step, _ in logged["curriculum/eval_win_rate"]] == [512, 1024, 1536, 2048, 2560]
+
+
+def _league(run_dir: Path) -> tuple[dict, list, dict, dict]:
+    """(players without their online rating, matches, online ratings, replayed online ratings)."""
+    with LeagueStore(run_dir / "league.db") as store:
+        players = store.players()
+        return ({p.name: (p.kind, p.frames, p.parent, p.path, p.anchored_rating, p.meta) for p in players},
+                store.matches(), {p.name: p.rating for p in players}, store.replayed_ratings())
+
+
+def _digest(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_a_league_run_killed_with_sigkill_and_resumed_keeps_its_players_history_and_ratings(tmp_path):
+    run_dir = tmp_path / "run"
+    # 20 updates, a snapshot every 5, a checkpoint after nearly every update
+    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=1",
+                         f"hydra.run.dir={run_dir}")
+    with open(tmp_path / "killed.log", "w") as out:
+        run = subprocess.Popen(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while True:
+            assert run.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
+            assert time.monotonic() < deadline, "no snapshot and checkpoint in time"
+            if (run_dir / "league.db").exists() and list((run_dir / "checkpoints").glob("update-*.pt")):
+                with LeagueStore(run_dir / "league.db") as store:
+                    if store.players(kind="snapshot"):
+                        break
+            time.sleep(0.2)
+    finally:
+        os.killpg(run.pid, signal.SIGKILL)  # the run and its collector worker, at once
+        run.wait()
+    players, matches, ratings, replayed = _league(run_dir)  # the killed run's database opens
+    assert replayed == ratings and matches
+    snapshots = {name: _digest(rec[3]) for name, rec in players.items() if rec[0] == "snapshot"}
+
+    finish(league_run(f"resume={run_dir}"))
+    players_after, matches_after, ratings_after, replayed_after = _league(run_dir)
+    assert {name: players_after[name] for name in players} == players  # nobody altered
+    assert {name: _digest(players_after[name][3]) for name in snapshots} == snapshots
+    taken = {name: rec for name, rec in players_after.items() if rec[0] == "snapshot"}
+    assert sorted(taken) == sorted(f"snap-{u}" for u in (5, 10, 15, 20))  # each once, none twice
+    assert all(rec[1] == 256 * int(name.split("-")[1]) for name, rec in taken.items())
+    assert sorted(Path(p).name for p in (run_dir / "snapshots").iterdir()) == sorted(f"{n}.pt" for n in taken)
+    assert matches_after[:len(matches)] == matches and len(matches_after) > len(matches)  # history intact
+    assert replayed_after == ratings_after  # every match moved the online ratings exactly once
+    anchors = {name: rec[4] for name, rec in players_after.items() if rec[4] is not None}
+    fit = fit_ratings([m.as_result() for m in matches_after], anchors, players=players_after)
+    assert {r.player.name: r.rating for r in report(run_dir, bootstrap=0)} == fit

@@ -100,3 +100,38 @@ def test_leaderboard_counts_wins_draws_and_losses():
     matches = [MatchRecord(i, "a", "b", 0, 0, s, 1, 0, i, "eval") for i, s in enumerate([1.0, 0.5, 0.0, 1.0])]
     row = next(r for r in leaderboard(players, matches, bootstrap=0) if r.player.name == "a")
     assert (row.wins, row.draws, row.losses) == (2, 1, 1) and row.vs_bt["b"] == pytest.approx(0.625)
+
+
+def test_a_mirror_match_is_kept_in_the_history_and_moves_no_rating(tmp_path):
+    with LeagueStore(tmp_path / "league.db") as store:
+        fill(store, 6)
+        before = store.player("learner").rating
+        m = store.record_match("learner", "learner", 1.0, side_a=0, region=3, length=9, frames=70, seed=6)
+        assert not m.rated and store.player("learner").rating == before
+        assert store.matches(last=1) == [m] and len(store.matches()) == 7
+        rows = {r.player.name: r for r in leaderboard(store.players(), store.matches(), bootstrap=0)}
+        assert rows["learner"].games == 6
+
+
+def test_the_stored_online_ratings_are_the_replay_of_the_history(tmp_path):
+    with LeagueStore(tmp_path / "league.db") as store:
+        fill(store, 20)
+        store.add_player("snap-1", "snapshot")
+        store.record_match("snap-1", "learner", 0.5, side_a=1, region=0, length=5, frames=1, seed=1)
+        store.record_match("learner", "learner", 0.0, side_a=1, region=0, length=5, frames=1, seed=2)
+        assert store.replayed_ratings() == {p.name: p.rating for p in store.players()}
+
+
+def test_a_published_version_marks_the_players_and_matches_written_before_it(tmp_path):
+    with LeagueStore(tmp_path / "league.db") as store:
+        assert store.published() is None
+        fill(store, 5)
+        first = store.publish(3, curriculum_level="bt_easy")
+        store.add_player("snap-1", "snapshot")
+        store.record_match("learner", "snap-1", 1.0, side_a=0, region=0, length=1, frames=0, seed=0)
+        assert (first.version, first.update, first.matches, first.facts) == (1, 3, 5, {"curriculum_level": "bt_easy"})
+        assert [p.name for p in store.players(through=first.players)] == ["bt_easy", "learner"]
+        assert store.published() == first
+        second = store.publish(4)
+        assert (second.version, second.matches) == (2, 6) and store.published() == second
+        assert [p.name for p in store.players(kind="snapshot", through=second.players)] == ["snap-1"]

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from league.matchmaking import (
-    LATEST_SELF, OpponentMix, choose_opponent, next_curriculum_level, pfsp_probabilities, region_probabilities,
+    LATEST_SELF, LeagueView, OpponentMix, choose_matchup, choose_opponent, next_curriculum_level, pfsp_probabilities,
+    region_probabilities,
 )
 
 
@@ -55,3 +56,14 @@ def test_bad_mix_is_rejected():
         OpponentMix(pfsp_weighting="softest")
     with pytest.raises(ValueError, match="shares"):
         OpponentMix(0.0, 0.0, 0.0)
+
+
+def test_a_matchup_is_a_function_of_the_view_and_the_generator():
+    view = LeagueView(snapshots=("s1", "s2"), bt_levels=("bt_easy",), win_rate={"s1": 0.6, "s2": 0.2},
+                      region_win_rate=(0.5,) * 8)
+    mix = OpponentMix(0.3, 0.4, 0.3)
+    draws = [choose_matchup(view, mix, "hard", None, np.random.default_rng(seed)) for seed in range(50)]
+    assert draws == [choose_matchup(view, mix, "hard", None, np.random.default_rng(seed)) for seed in range(50)]
+    assert len({name for name, _ in draws}) == 4
+    restricted = [choose_matchup(view, mix, "uniform", [2, 5], np.random.default_rng(s))[1] for s in range(200)]
+    assert set(restricted) == {2, 5}

@@ -8,10 +8,10 @@ both seats and both seats' transitions train it) and the spawn region.
 
 The source runs inside each collector worker, built there from the config by
 :func:`make_opponent_source`; its choice needs nothing from the learner
-process, so a worker plays match after match without a round trip. The
-league (a later issue) replaces the choice by matchmaking: register a source
-class in ``SOURCES`` and select it with ``league.source``; it may read the
-league's state from the run directory.
+process, so a worker plays match after match without a round trip.
+``league.source`` selects the class in ``SOURCES``: :class:`FixedMixture`
+(fixed opponents and weights) or :class:`LeagueSource` (matchmaking over the
+league store of the run directory).
 
 A player follows the protocol of ``league.players.Player``: ``reset(seed)``
 starts a match, ``act(observation)`` gives the nine heads (int64) for one
@@ -35,8 +35,8 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from league.bt import load_level
-from league.matchmaking import LATEST_SELF, NUM_REGIONS, OpponentMix, choose_opponent, region_probabilities
-from league.store import LeagueStore
+from league.matchmaking import LATEST_SELF, NUM_REGIONS, LeagueView, OpponentMix, choose_matchup
+from league.store import LeagueStore, PlayerRecord, Published
 from league.players import BTPlayer, Player, RandomPlayer
 from models.config import ModelConfig
 from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
@@ -58,7 +58,10 @@ class Matchup:
 
 
 class OpponentSource(Protocol):
-    """Chooses the matchup of the next match in lane ``lane`` of a worker."""
+    """Chooses the matchup of the next match in lane ``lane`` of a worker.
+
+    ``rng`` is the env's generator, seeded per worker by the collector; a
+    source draws from it or derives streams of its own from its seed."""
 
     def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
         ...
@@ -182,14 +185,23 @@ LEARNER_NAME = "learner"  # the learner's player name in the league store
 class LeagueSource:
     """Matchmaking over the league store (``league.source: league``).
 
-    At every match start it reads ``league.store`` (RUN_DIR/league.db, which
-    the learner process writes): the registered snapshots and BT levels, and
-    the learner's results against each and per region, read incrementally.
-    ``league.matchmaking.choose_opponent`` picks the opponent with the mix of
-    the config, ``region_probabilities`` the spawn region. ``opponent_id`` is
-    the opponent's player id in the store (the learner's own in mirror
-    matches). Snapshot networks are loaded once per file (snapshots are never
-    altered).
+    The worker reads ``league.store`` (RUN_DIR/league.db, which the learner
+    process writes) as of the latest **published** version
+    (``LeagueStore.publish``, between batches, while the synchronous workers
+    wait): the snapshots and BT levels registered by then and the learner's
+    training results against each opponent and in each region (mirror
+    matches left out). Whatever the learner writes after publishing waits for
+    the next version, so a worker's league does not depend on when it reads.
+    In a curriculum (``league.curriculum``) the BT levels are the published
+    current level alone.
+
+    Each match's choice (``league.matchmaking.choose_matchup``) draws from a
+    generator of its own, keyed by the worker env's seed, the lane and the
+    lane's match count: the matchups are a function of the published league
+    and the seed, not of the order in which lanes finish their matches.
+    ``opponent_id`` is the opponent's player id in the store (the learner's
+    own in mirror matches). Snapshot networks are loaded once per file
+    (snapshots are never altered).
     """
 
     def __init__(self, league, model: ModelConfig, decision_hz: float):
@@ -199,41 +211,62 @@ class LeagueSource:
         self.mix = OpponentMix(league.latest_self, league.snapshots, league.bt, league.pfsp_weighting)
         self.region_mode = league.region_mode
         self.regions = None if league.regions is None else [int(r) for r in league.regions]
+        self.curriculum = bool(league.curriculum)
         self.model, self.decision_hz = model, decision_hz
         self._store = None  # opened in the worker, at the first match
+        self.version: Published | None = None  # the published version the view is of
+        self.view = LeagueView()
+        self._ids: dict[str, int] = {}  # player name -> player id, as of the view
+        self._records: dict[str, PlayerRecord] = {}
         self._last_match = 0
         self._vs: dict[str, list[float]] = {}  # opponent -> [score, games] of the learner
         self._by_region = np.zeros((NUM_REGIONS, 2))  # region -> [score, games] of the learner
+        self._started: dict[int, int] = {}  # lane -> matches started in it
         self._frozen: dict[str, FrozenPolicy] = {}
         self._levels: dict = {}
 
-    def _read(self):
+    def _refresh(self) -> None:
+        """Move the view to the latest published version, if there is a newer one."""
         if self._store is None:
             self._store = LeagueStore(self.store_path)
-        for m in self._store.matches(where="id > ? AND player_a = ?", args=(self._last_match, LEARNER_NAME)):
+        published = self._store.published()
+        if published is None or published == self.version:
+            return
+        for m in self._store.matches(purpose="train", where="id > ? AND id <= ? AND player_a = ? AND player_b != ?",
+                                     args=(self._last_match, published.matches, LEARNER_NAME, LEARNER_NAME)):
             tally = self._vs.setdefault(m.player_b, [0.0, 0])
             tally[0] += m.score_a
             tally[1] += 1
             self._by_region[m.region] += (m.score_a, 1)
-            self._last_match = m.id
-        return self._store.players()
+        self._last_match = max(self._last_match, published.matches)
+        players = self._store.players(through=published.players)
+        self._records = {p.name: p for p in players}
+        self._ids = {p.name: self._store.player_id(p.name) for p in players}
+        if self.curriculum:
+            bts = (published.facts["curriculum_level"],)
+        else:
+            bts = tuple(p.name for p in players if p.kind == "bt")
+        # score rates with one virtual draw, so an unplayed opponent or region counts as even
+        self.view = LeagueView(
+            snapshots=tuple(p.name for p in players if p.kind == "snapshot"), bt_levels=bts,
+            win_rate={name: (s + 0.5) / (n + 1) for name, (s, n) in self._vs.items()},
+            region_win_rate=tuple((self._by_region[:, 0] + 0.5) / (self._by_region[:, 1] + 1)))
+        self.version = published
+
+    def match_rng(self, lane: int, rng: np.random.Generator) -> np.random.Generator:
+        """The generator of the next match in ``lane``: from the seed of the env's ``rng`` (its
+        SeedSequence, not its state), the lane and the number of matches the lane started before."""
+        count = self._started.get(lane, 0)
+        self._started[lane] = count + 1
+        seed = rng.bit_generator.seed_seq
+        return np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, lane, count)))
 
     def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
-        players = {p.name: p for p in self._read()}
-        snapshots = [p.name for p in players.values() if p.kind == "snapshot"]
-        bts = [p.name for p in players.values() if p.kind == "bt"]
-        # win rates with one virtual draw, so an unplayed opponent counts as even
-        rates = {name: (s + 0.5) / (n + 1) for name, (s, n) in self._vs.items()}
-        name = choose_opponent(snapshots, bts, rates, self.mix, rng)
-        by_region = (self._by_region[:, 0] + 0.5) / (self._by_region[:, 1] + 1)
-        probs = region_probabilities(by_region, self.region_mode)
-        if self.regions is not None:
-            probs = np.array([probs[r] if r in self.regions else 0.0 for r in range(NUM_REGIONS)])
-            probs /= probs.sum()
-        region = int(rng.choice(NUM_REGIONS, p=probs))
+        self._refresh()
+        name, region = choose_matchup(self.view, self.mix, self.region_mode, self.regions, self.match_rng(lane, rng))
         if name == LATEST_SELF:
             return Matchup(MIRROR, self._store.player_id(LEARNER_NAME), None, region)
-        record = players[name]
+        record = self._records[name]
         if record.kind == "bt":
             level = self._levels.get(name) or self._levels.setdefault(name, load_level(name))
             player = BTPlayer(level, self.decision_hz)
@@ -242,7 +275,7 @@ class LeagueSource:
             if record.path not in self._frozen:
                 self._frozen[record.path] = FrozenPolicy(self.model, record.path)
             player, kind = PolicyPlayer(self._frozen[record.path]), SNAPSHOT
-        return Matchup(kind, self._store.player_id(name), player, region)
+        return Matchup(kind, self._ids[name], player, region)
 
 
 # league.source -> the class that chooses opponents.

@@ -1,0 +1,256 @@
+"""The league in the learner process: the pool, the match history, the curriculum and what tensorboard shows.
+
+:func:`open_league` opens ``RUN_DIR/league.db`` (kept on resume), registers
+the learner and the BT levels, and publishes the league's first version for
+the collector workers (``league.train.opponents.LeagueSource`` reads only
+published versions). :class:`LeagueManager` gives ``train()`` its hooks:
+
+``on_update(networks, counters)``
+    a snapshot every few updates (saved, then registered; never taken twice,
+    so an update replayed after a resume keeps the snapshot it took before
+    the kill); in a curriculum, every ``league.eval_every`` updates (more
+    often in a run too short for ``league.min_evaluations``) an evaluation
+    round against the current BT level, recorded with purpose
+    ``eval``, which moves the level up once its win rate reaches
+    ``league.curriculum_threshold`` (``matchmaking.next_curriculum_level``).
+    The level lives in the store (state ``curriculum_level``), so it
+    survives a resume.
+``on_matches(matches)``
+    every finished training match into the store, mirror matches included
+    (the learner against itself: kept, not rated); then the league is
+    published, while the workers wait for the next batch; returns the
+    tensorboard scalars: the learner's online Elo, the opponent mix, the win
+    rate per spawn region and the curriculum's level and evaluation win rate.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+from league.elo import BT_ANCHORS
+from league.matchmaking import NUM_REGIONS, next_curriculum_level
+from league.report import DB_NAME
+from league.store import LeagueStore
+from league.train.opponents import LEARNER_NAME, OPPONENT_KINDS
+
+if TYPE_CHECKING:
+    from league.train.metrics import MatchRecord
+
+log = logging.getLogger("league.manager")
+LEVEL_KEY = "curriculum_level"  # store state: the curriculum's current BT level
+SCORES = {1: 1.0, 0: 0.5, -1: 0.0}  # the learner's outcome -> its score in the store
+MIX_WINDOW = 200  # recent training matches behind the opponent-mix scalars
+REGION_WINDOW = 100  # recent matches per spawn region behind its win rate
+EVAL_SEED = 104_729  # evaluation round seeds: seed + EVAL_SEED * updates, apart from the workers' seeds
+LEAGUE_KINDS = ("mirror", "snapshot", "bt")  # the opponent kinds a league plays
+
+
+@dataclass(frozen=True)
+class EvalMatch:
+    """One evaluation match, from the learner's seat."""
+
+    region: int
+    learner_slot: int
+    seed: int
+    steps: int
+    outcome: int  # 1 won, 0 draw, -1 lost
+
+
+# (the learner's networks, BT level, matches, seed) -> that many evaluation matches
+Evaluator = Callable[[nn.Module, str, int, int], list[EvalMatch]]
+
+
+def open_league(config, run_dir: Path) -> LeagueStore:
+    """The run's store with the learner and the BT levels registered, the curriculum's level set
+    (on a fresh run: its first), and a version published; points ``config.league.store`` at it."""
+    path = run_dir / DB_NAME
+    config.league.store = str(path.resolve())
+    store = LeagueStore(path)
+    if store.player(LEARNER_NAME) is None:
+        store.add_player(LEARNER_NAME, "learner", meta={"experiment": config.experiment})
+    for name, rating in BT_ANCHORS.items():
+        store.add_player(name, "bt", anchored_rating=rating)  # identical BT levels: no-op on resume
+    levels = config.league.curriculum
+    if levels:
+        level = store.get_state(LEVEL_KEY)
+        if level is None:
+            store.set_state(LEVEL_KEY, levels[0])
+        elif level not in levels:
+            raise ValueError(f"{path}: curriculum level {level!r} is not in league.curriculum={levels}")
+    last = store.published()
+    store.publish(last.update if last else 0, **_facts(store, levels))
+    return store
+
+
+def _facts(store: LeagueStore, levels) -> dict:
+    """What the workers need besides players and matches: the curriculum's level."""
+    return {LEVEL_KEY: store.get_state(LEVEL_KEY)} if levels else {}
+
+
+class LeagueManager:
+    """``train()``'s league hooks (see the module doc). ``evaluator`` plays the curriculum's
+    evaluation rounds; by default :class:`PolicyEvaluation` of the config."""
+
+    def __init__(self, config, run_dir: Path, store: LeagueStore, evaluator: Evaluator | None = None):
+        self.config, self.store = config, store
+        g = config.league
+        self.snapshots = run_dir / "snapshots"
+        self.snapshots.mkdir(exist_ok=True)
+        updates = config.collector.total_frames // config.frames_per_batch
+        self.snapshot_every = max(1, min(g.snapshot_every, updates // max(g.min_snapshots, 1)))
+        self.eval_every = max(1, min(g.eval_every, updates // max(g.min_evaluations, 1)))
+        self.levels = list(g.curriculum)
+        self.evaluator = evaluator if evaluator is not None else PolicyEvaluation(config)
+        self.frames = self.updates = 0
+        self._names: dict[int, str] = {}  # player id -> name (ids never change)
+        self.recent: collections.deque = collections.deque(maxlen=MIX_WINDOW)  # (kind, opponent) of each match
+        self.by_region = [collections.deque(maxlen=REGION_WINDOW) for _ in range(NUM_REGIONS)]  # learner won?
+        self._shown: set[str] = set()  # snapshots with a mix scalar last time
+        self._pending: dict[str, float] = {}  # scalars of this update's on_update, returned by on_matches
+        kinds = {p.name: p.kind for p in store.players()}
+        for m in store.matches(purpose="train", last=MIX_WINDOW):  # a resumed run's windows go on where they were
+            self._remember("mirror" if not m.rated else kinds[m.player_b], m.player_b, m.region, m.score_a == 1.0)
+
+    @property
+    def level(self) -> str | None:
+        """The curriculum's current BT level (None without a curriculum)."""
+        return self.store.get_state(LEVEL_KEY) if self.levels else None
+
+    # -- hooks ---------------------------------------------------------------------
+
+    def on_update(self, networks: nn.Module, counters) -> None:
+        self.frames, self.updates = counters.frames, counters.updates
+        if counters.updates % self.snapshot_every == 0:
+            self._snapshot(networks, counters)
+        if self.levels and counters.updates % self.eval_every == 0:
+            self._evaluate(networks, counters)
+
+    def on_matches(self, matches: list[MatchRecord]) -> dict[str, float]:
+        for m in matches:
+            opponent = self._name(m.opponent_id)  # the learner's own id in a mirror match
+            self.store.record_match(LEARNER_NAME, opponent, SCORES[m.outcome], side_a=m.learner_slot,
+                                    region=m.region, length=m.steps, frames=self.frames, seed=m.seed,
+                                    purpose="train")
+            self._remember(OPPONENT_KINDS[m.opponent_kind], opponent, m.region, m.outcome == 1)
+        # the train() loop asks the (synchronous) workers for the next batch only after this returns
+        self.store.publish(self.updates, **_facts(self.store, self.levels))
+        scalars, self._pending = {**self._pending, **self.scalars()}, {}
+        return scalars
+
+    # -- parts -----------------------------------------------------------------------
+
+    def _name(self, player_id: int) -> str:
+        if player_id not in self._names:
+            self._names[player_id] = self.store.player_name(player_id)
+        return self._names[player_id]
+
+    def _remember(self, kind: str, opponent: str, region: int, won: bool) -> None:
+        self.recent.append((kind, opponent))
+        if kind != "mirror":  # the learner against itself tells nothing about a region
+            self.by_region[region].append(won)
+
+    def _snapshot(self, networks: nn.Module, counters) -> None:
+        from models.snapshots import save_policy_weights
+
+        name = f"snap-{counters.updates}"
+        if self.store.player(name) is not None:  # taken before a kill, replayed on resume: never altered
+            return
+        path = self.snapshots / f"{name}.pt"
+        save_policy_weights(networks, path)
+        self.store.add_player(name, "snapshot", frames=counters.frames, parent=LEARNER_NAME, path=str(path.resolve()))
+        log.info("snapshot %s at %d frames", name, counters.frames)
+
+    def _evaluate(self, networks: nn.Module, counters) -> None:
+        g, level = self.config.league, self.level
+        results = self.evaluator(networks, level, g.eval_matches, self.config.seed + EVAL_SEED * counters.updates)
+        for r in results:
+            self.store.record_match(LEARNER_NAME, level, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
+                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval")
+        rate = sum(r.outcome == 1 for r in results) / max(len(results), 1)
+        new = next_curriculum_level(self.levels, level, rate, len(results), g.curriculum_threshold, g.eval_matches)
+        log.info("evaluation at update %d: %.0f%% won of %d against %s%s", counters.updates, 100 * rate,
+                 len(results), level, f"; moving up to {new}" if new != level else "")
+        if new != level:
+            self.store.set_state(LEVEL_KEY, new)
+        self._pending["curriculum/eval_win_rate"] = rate
+
+    def scalars(self) -> dict[str, float]:
+        """Tensorboard: ``league/elo_learner`` (online), ``mix/kind_<kind>`` and ``mix/<opponent>`` (share of
+        the recent training matches; a snapshot's share from its first match on, 0 once it is out of the
+        window), ``region/win_rate_<r>`` (recent non-mirror matches) and ``curriculum/level`` (index)."""
+        out = {"league/elo_learner": self.store.player(LEARNER_NAME).rating}
+        if self.recent:
+            n = len(self.recent)
+            kinds = collections.Counter(kind for kind, _ in self.recent)
+            names = collections.Counter(name for _, name in self.recent)
+            out |= {f"mix/kind_{kind}": kinds[kind] / n for kind in LEAGUE_KINDS}
+            out |= {f"mix/{bt}": names[bt] / n for bt in BT_ANCHORS}
+            played = {name for kind, name in self.recent if kind == "snapshot"}
+            out |= {f"mix/{name}": names[name] / n for name in sorted(played | self._shown)}
+            self._shown = played
+        out |= {f"region/win_rate_{r}": float(np.mean(w)) for r, w in enumerate(self.by_region) if w}
+        if self.levels:
+            out["curriculum/level"] = float(self.levels.index(self.level))
+        return out
+
+
+class PolicyEvaluation:
+    """The default evaluator: the learner's current weights (copied) against a BT level,
+    ``collector.lanes`` matches side by side on the run's arena."""
+
+    def __init__(self, config):
+        self.config = config
+        self.policy = None  # built at the first round
+
+    def __call__(self, networks: nn.Module, level: str, matches: int, seed: int) -> list[EvalMatch]:
+        from models.policy import build_policy
+
+        if self.policy is None:
+            self.policy = build_policy(self.config.model)
+        self.policy.networks.load_state_dict(networks.state_dict())
+        return evaluation_matches(self.policy, self.config.env, level, matches, self.config.collector.lanes, seed)
+
+
+@torch.no_grad()
+def evaluation_matches(policy, arena, level: str, matches: int, lanes: int, seed: int) -> list[EvalMatch]:
+    """``matches`` matches of ``policy`` (seat 0, spawn slots in turn, regions drawn uniformly) against a BT
+    level, each lane playing an assigned share (so quick matches are not favoured), actions sampled as in
+    training; the torch RNG of the caller is left as it was. Like ``league.train.evaluate.evaluate``, with
+    each match's facts for the store."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from league.train.collection import make_match_env
+    from league.train.config import LeagueConfig, OpponentEntry
+
+    league = LeagueConfig(opponents=[OpponentEntry(kind="bt", name=level)], regions=list(range(NUM_REGIONS)))
+    lanes = min(lanes, matches)
+    quota = np.full(lanes, matches // lanes) + (np.arange(lanes) < matches % lanes)
+    played = np.zeros(lanes, dtype=np.int64)
+    out: list[EvalMatch] = []
+    with torch.random.fork_rng(), set_exploration_type(ExplorationType.RANDOM):
+        torch.manual_seed(seed)
+        env = make_match_env(arena, lanes, league, policy.config, seed=seed)  # builds a network: inside the fork
+        td = env.reset()
+        while (played < quota).any():
+            td = policy.actor(td)
+            result, td = env.step_and_maybe_reset(td)
+            final = result.get("next")
+            ended = final.get("done").squeeze(-1).numpy()
+            facts = {k: final.get(k).squeeze(-1).numpy() for k in ("region", "learner_slot", "seed", "match_steps",
+                                                                   "outcome")}
+            for lane in np.flatnonzero(ended):
+                if played[lane] < quota[lane]:
+                    out.append(EvalMatch(int(facts["region"][lane]), int(facts["learner_slot"][lane]),
+                                         int(facts["seed"][lane]), int(facts["match_steps"][lane]),
+                                         int(facts["outcome"][lane])))
+                played[lane] += 1
+        env.close()
+    return out

@@ -1,0 +1,143 @@
+"""The league in the learner process (league.manager): every match recorded, the league published,
+tensorboard scalars, snapshots, and the fixed-BT curriculum moving up only past its evaluation threshold."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from league.manager import EvalMatch, LeagueManager, open_league
+from league.train.config import CollectorConfig, LeagueConfig, TrainConfig
+from league.train.metrics import MatchRecord
+from league.train.opponents import BT, MIRROR, SNAPSHOT
+from models.config import load_model_config
+from models.policy import build_policy
+
+LEVELS = ["bt_easy", "bt_medium", "bt_hard"]
+
+
+def config(**league) -> TrainConfig:
+    # 10 updates of 256 frames: a snapshot and an evaluation round every 2 updates
+    return TrainConfig(model=load_model_config("small"), league=LeagueConfig(source="league", **league),
+                       collector=CollectorConfig(workers=1, lanes=4, steps_per_batch=64, total_frames=2560))
+
+
+def match(kind: int, opponent_id: int, outcome: int, region: int = 0) -> MatchRecord:
+    return MatchRecord(opponent_kind=kind, opponent_id=opponent_id, region=region, learner_slot=0, seed=1, steps=30,
+                       outcome=outcome, episode_return=0.0, reward_terms=(), shots=0, hits=0, navmesh_steps=0)
+
+
+def counters(updates: int) -> SimpleNamespace:
+    return SimpleNamespace(updates=updates, frames=256 * updates)
+
+
+class FakeEvaluator:
+    """Wins ``rates[i]`` of the i-th round's matches; remembers the levels it was asked to play."""
+
+    def __init__(self, rates):
+        self.rates, self.asked = list(rates), []
+
+    def __call__(self, networks, level, matches, seed):
+        wins = round(self.rates[len(self.asked)] * matches)
+        self.asked.append(level)
+        return [EvalMatch(region=i % 8, learner_slot=i % 2, seed=seed + i, steps=20, outcome=1 if i < wins else -1)
+                for i in range(matches)]
+
+
+@pytest.fixture(scope="module")
+def networks():
+    return build_policy(load_model_config("small")).networks
+
+
+def test_every_match_is_recorded_mirror_included_and_tensorboard_gets_elo_mix_and_regions(tmp_path, networks):
+    cfg = config()
+    store = open_league(cfg, tmp_path)
+    manager = LeagueManager(cfg, tmp_path, store)
+    manager.on_update(networks, counters(2))  # takes snap-2
+    ids = {name: store.player_id(name) for name in ("learner", "bt_easy", "snap-2")}
+    batch = [match(MIRROR, ids["learner"], 1, region=1), match(BT, ids["bt_easy"], 1, region=3),
+             match(BT, ids["bt_easy"], -1, region=3), match(SNAPSHOT, ids["snap-2"], 0, region=5)]
+    scalars = manager.on_matches(batch)
+    recorded = store.matches()
+    assert [(m.player_b, m.score_a, m.region, m.purpose, m.frames) for m in recorded] == [
+        ("learner", 1.0, 1, "train", 512), ("bt_easy", 1.0, 3, "train", 512), ("bt_easy", 0.0, 3, "train", 512),
+        ("snap-2", 0.5, 5, "train", 512)]
+    assert store.published().matches == recorded[-1].id and store.published().update == 2
+    assert scalars["league/elo_learner"] == store.player("learner").rating
+    assert scalars["mix/kind_mirror"] == 0.25 and scalars["mix/kind_bt"] == 0.5 and scalars["mix/kind_snapshot"] == 0.25
+    assert scalars["mix/bt_easy"] == 0.5 and scalars["mix/bt_hard"] == 0.0 and scalars["mix/snap-2"] == 0.25
+    assert {k: v for k, v in scalars.items() if k.startswith("region/")} == {
+        "region/win_rate_3": 0.5, "region/win_rate_5": 0.0}  # a mirror match says nothing about region 1
+    assert "curriculum/level" not in scalars
+    # a resumed run's manager starts from the same windows
+    again = LeagueManager(cfg, tmp_path, store).scalars()
+    assert {k: v for k, v in again.items() if k != "league/elo_learner"} == {
+        k: v for k, v in scalars.items() if k != "league/elo_learner"}
+
+
+def test_a_snapshot_is_taken_once_and_an_update_replayed_after_a_resume_keeps_it(tmp_path, networks):
+    cfg = config()
+    store = open_league(cfg, tmp_path)
+    LeagueManager(cfg, tmp_path, store).on_update(networks, counters(2))
+    before = (tmp_path / "snapshots" / "snap-2.pt").read_bytes()
+    other = build_policy(load_model_config("small")).networks
+    for p in other.parameters():
+        p.data.add_(1.0)
+    LeagueManager(cfg, tmp_path, store).on_update(other, counters(2))
+    LeagueManager(cfg, tmp_path, store).on_update(other, counters(3))  # not a snapshot update
+    assert [p.name for p in store.players(kind="snapshot")] == ["snap-2"]
+    assert (tmp_path / "snapshots" / "snap-2.pt").read_bytes() == before
+
+
+def test_the_curriculum_moves_up_only_after_an_evaluation_round_passes_the_threshold(tmp_path, networks):
+    cfg = config(curriculum=LEVELS, curriculum_threshold=0.75, eval_matches=8, latest_self=0.0, snapshots=0.0, bt=1.0)
+    store = open_league(cfg, tmp_path)
+    assert store.published().facts == {"curriculum_level": "bt_easy"}
+    evaluator = FakeEvaluator([0.5, 0.625, 0.75, 1.0, 0.0])
+    manager = LeagueManager(cfg, tmp_path, store, evaluator)
+    levels, rates = [], {}
+    for update in range(1, 7):
+        manager.on_update(networks, counters(update))  # a round at updates 2, 4, 6
+        scalars = manager.on_matches([])
+        levels.append(scalars["curriculum/level"])
+        if "curriculum/eval_win_rate" in scalars:
+            rates[update] = scalars["curriculum/eval_win_rate"]
+        assert store.published().facts == {"curriculum_level": manager.level}
+    assert rates == {2: 0.5, 4: 0.625, 6: 0.75}
+    assert levels == [0, 0, 0, 0, 0, 1]
+    assert evaluator.asked == ["bt_easy", "bt_easy", "bt_easy"]
+    evals = store.matches(purpose="eval")
+    assert len(evals) == 24 and {m.player_b for m in evals} == {"bt_easy"}
+    assert {m.frames for m in evals} == {512, 1024, 1536}
+    # the level is league state: a resumed run goes on at bt_medium
+    store.close()
+    store = open_league(cfg, tmp_path)
+    resumed = LeagueManager(cfg, tmp_path, store, evaluator)
+    assert resumed.level == "bt_medium" and store.published().facts == {"curriculum_level": "bt_medium"}
+    resumed.on_update(networks, counters(8))  # 1.0: up to bt_hard
+    resumed.on_update(networks, counters(10))  # 0.0 at the top: stays
+    assert evaluator.asked[3:] == ["bt_medium", "bt_hard"] and resumed.level == "bt_hard"
+
+
+def test_a_curriculum_level_outside_the_configured_ones_is_refused(tmp_path):
+    store = open_league(config(curriculum=LEVELS, bt=1.0), tmp_path)
+    store.set_state("curriculum_level", "bt_static")
+    store.close()
+    with pytest.raises(ValueError, match="curriculum level 'bt_static' is not in league.curriculum"):
+        open_league(config(curriculum=LEVELS, bt=1.0), tmp_path)
+
+
+def test_evaluation_matches_give_each_match_and_repeat_with_the_seed(networks):
+    from envs.config import make_config
+    from league.manager import evaluation_matches
+
+    policy = build_policy(load_model_config("small"))
+    arena = make_config({"map_size": [200.0, 160.0], "max_steps": 30})
+    before = torch.get_rng_state()
+    first = evaluation_matches(policy, arena, "bt_easy", matches=5, lanes=2, seed=3)
+    assert torch.equal(torch.get_rng_state(), before)  # the run's own random stream is left alone
+    assert len(first) == 5 and all(m.outcome in (-1, 0, 1) and 0 <= m.region < 8 and 0 < m.steps <= 30 for m in first)
+    assert {m.learner_slot for m in first} == {0, 1}
+    assert evaluation_matches(policy, arena, "bt_easy", matches=5, lanes=2, seed=3) == first
