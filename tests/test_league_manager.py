@@ -141,3 +141,18 @@ def test_evaluation_matches_give_each_match_and_repeat_with_the_seed(networks):
     assert len(first) == 5 and all(m.outcome in (-1, 0, 1) and 0 <= m.region < 8 and 0 < m.steps <= 30 for m in first)
     assert {m.learner_slot for m in first} == {0, 1}
     assert evaluation_matches(policy, arena, "bt_easy", matches=5, lanes=2, seed=3) == first
+
+
+@pytest.mark.parametrize("league, key", [
+    (dict(source="league", curriculum=["bt_static"]), "league.curriculum"),
+    (dict(source="fixed", curriculum=LEVELS), "league.curriculum"),
+    (dict(source="league", curriculum=LEVELS, bt=0.0), "league.bt"),
+    (dict(source="league", curriculum_threshold=1.5), "league.curriculum_threshold"),
+    (dict(source="league", eval_matches=0), "league.eval_matches"),
+])
+def test_a_bad_curriculum_setting_is_a_config_error_naming_its_key(league, key):
+    from league.train.config import ConfigError, check
+
+    cfg = TrainConfig(league=LeagueConfig(**league))
+    with pytest.raises(ConfigError, match=rf"^{key}="):
+        check(cfg)

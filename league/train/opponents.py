@@ -191,7 +191,9 @@ class LeagueSource:
     wait): the snapshots and BT levels registered by then and the learner's
     training results against each opponent and in each region (mirror
     matches left out). Whatever the learner writes after publishing waits for
-    the next version, so a worker's league does not depend on when it reads.
+    the next version, so a worker's league does not depend on when it reads
+    (with ``algo.mode=async`` the workers collect while the learner
+    publishes: which version a match sees then depends on timing).
     In a curriculum (``league.curriculum``) the BT levels are the published
     current level alone.
 
