@@ -54,7 +54,20 @@ def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
     if overrides:
         given = OmegaConf.to_container(OmegaConf.structured(config))
-        differences = _differences(given, OmegaConf.to_container(OmegaConf.structured(saved)))
+        kept = OmegaConf.to_container(OmegaConf.structured(saved))
+        differences = []
+        for override in overrides:  # only what the command line names: a key, a group, or everything
+            path = override.split("=", 1)[0].lstrip("+~").split(".")
+            if path[0] == "experiment":
+                path = []
+            a, b = given, kept
+            for key in path:
+                a, b = a.get(key) if isinstance(a, dict) else None, b.get(key) if isinstance(b, dict) else None
+            prefix = ".".join(path)
+            if isinstance(a, dict) and isinstance(b, dict):
+                differences += _differences(a, b, f"{prefix}." if prefix else "")
+            elif a != b:
+                differences.append(f"{prefix}: run has {b!r}, command line gives {a!r}")
         if differences:
             raise ConfigError("resume continues a run with its own config; these overrides would change it: "
                               + "; ".join(differences))

@@ -122,7 +122,8 @@ class LeagueStore:
         self.path = Path(path)
         self.k_factor = k_factor
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        # check_same_thread off: a Ray actor (collector=ray) runs its calls on threads of its own, one at a time.
+        self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.execute("PRAGMA foreign_keys=ON")

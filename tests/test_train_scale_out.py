@@ -1,0 +1,82 @@
+"""Scaling out (league/train/collection.py): the asynchronous mode end to end,
+killed and resumed, and the Ray backend on a local 2-CPU cluster that the run
+starts and stops, recording its matches in the league store."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from league.train.checkpoints import list_checkpoints, read_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE_FRAMES, SMOKE_BATCH = 2560, 256  # conf/scale/smoke.yaml: 1 worker x 4 lanes x 64 steps
+
+
+def _command(*overrides: str) -> list[str]:
+    return [sys.executable, "-m", "league.run", "logger.progress_bar=false", *overrides]
+
+
+def _run(*overrides: str, timeout: float = 300) -> tuple[int, str]:
+    result = subprocess.run(_command(*overrides), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, timeout=timeout)
+    return result.returncode, result.stdout
+
+
+def _scalars(run_dir: Path, tag: str) -> list[tuple[int, float]]:
+    events = EventAccumulator(str(run_dir / "tensorboard"))
+    events.Reload()
+    return [(e.step, e.value) for e in events.Scalars(tag)]
+
+
+def test_an_async_run_logs_policy_lag_and_resumes_after_a_kill(tmp_path):
+    run_dir = tmp_path / "run"
+    first = subprocess.Popen(_command("+experiment=smoke", "algo=impala", "model=small", "logger.checkpoint_seconds=1",
+                                      f"hydra.run.dir={run_dir}"), cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 180
+    while not list_checkpoints(run_dir / "checkpoints") and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    os.killpg(first.pid, signal.SIGKILL)  # the learner and its worker, collecting ahead
+    first.wait()
+    saved = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
+    assert 0 < saved["frames"] < SMOKE_FRAMES
+
+    code, output = _run(f"resume={run_dir}")
+    assert code == 0, output[-3000:]
+    assert f"at {saved['frames']} frames, update {saved['updates']}" in output
+    updates = _scalars(run_dir, "progress/updates")
+    assert [s for s, _ in updates] == list(range(SMOKE_BATCH, SMOKE_FRAMES + 1, SMOKE_BATCH))
+    lag = [v for _, v in _scalars(run_dir, "speed/policy_lag")]
+    assert len(lag) == SMOKE_FRAMES // SMOKE_BATCH and all(v >= 0 for v in lag)
+    # The worker collects while the learner learns: some batches were acted by older weights.
+    assert max(lag) > 0
+
+
+def _raylets() -> int:
+    found = subprocess.run(["pgrep", "-f", "ray/core/src/ray/raylet"], stdout=subprocess.PIPE, text=True)
+    return len(found.stdout.split())
+
+
+def test_a_ray_run_on_a_local_cluster_records_its_matches_and_stops_the_cluster(tmp_path):
+    pytest.importorskip("ray", reason="collector=ray needs Ray: pip install -e '.[ray]'")
+    run_dir = tmp_path / "run"
+    before = _raylets()
+    code, output = _run("+experiment=selfplay", "scale=smoke", "collector=ray", "collector.workers=2",
+                        "collector.ray_num_cpus=2", f"hydra.run.dir={run_dir}")
+    assert code == 0, output[-3000:]
+    assert "Started a local Ray instance" in output
+    final = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
+    assert final["frames"] == SMOKE_FRAMES and final["matches"] > 0
+    with sqlite3.connect(run_dir / "league.db") as db:
+        recorded = db.execute("SELECT COUNT(*) FROM matches").fetchone()[0]
+    assert recorded > 0
+    assert _raylets() == before  # the run's local cluster is gone
