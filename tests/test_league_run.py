@@ -4,6 +4,7 @@
   through the league store's matchmaking, records every match (mirror ones too), writes the league's
   tensorboard scalars, and ``league.report`` lists them;
 - ``+experiment=bt_curriculum`` moves up the BT levels on evaluation rounds;
+- two runs of one seed play the same matchups;
 - a league run killed with SIGKILL and resumed keeps its players, its history and its ratings.
 """
 
@@ -93,6 +94,16 @@ def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_pas
     logged = scalars(run_dir)
     assert [v for _, v in logged["curriculum/level"]] == [0, 1, 1, 2, 2, 2, 2, 2, 2, 2]
     assert [step for step, _ in logged["curriculum/eval_win_rate"]] == [512, 1024, 1536, 2048, 2560]
+
+
+@pytest.mark.slow
+def test_two_league_runs_of_one_seed_play_the_same_matchups(tmp_path):
+    histories = []
+    for name in ("first", "second"):
+        finish(league_run("+experiment=selfplay", *SMOKE, f"hydra.run.dir={tmp_path / name}"))
+        with LeagueStore(tmp_path / name / "league.db") as store:
+            histories.append([(m.player_b, m.region, m.side_a, m.seed, m.frames) for m in store.matches()])
+    assert histories[0] == histories[1] and len({m[0] for m in histories[0]}) > 2
 
 
 def _league(run_dir: Path) -> tuple[dict, list, dict, dict]:
