@@ -190,7 +190,9 @@ class LeagueSource:
     (``LeagueStore.publish``, between batches, while the synchronous workers
     wait): the snapshots and BT levels registered by then and the learner's
     training results against each opponent and in each region (mirror
-    matches left out). Whatever the learner writes after publishing waits for
+    matches left out); before the first version, an empty league (mirror
+    self-play only; ``league.manager.open_league`` publishes one before
+    training starts). Whatever the learner writes after publishing waits for
     the next version, so a worker's league does not depend on when it reads
     (with ``algo.mode=async`` the workers collect while the learner
     publishes: which version a match sees then depends on timing).
