@@ -3,7 +3,8 @@
 import torch
 from omegaconf import OmegaConf
 
-from league.evaluate import main
+from league.evaluate import describe, main
+from league.match import A, B, DRAW, MatchRecord, MatchResults
 from league.train.checkpoints import save_checkpoint
 from league.train.config import TrainConfig
 from models.config import load_model_config
@@ -32,3 +33,16 @@ def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "at 256 frames" in out and "at 512 frames" in out
     assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def _results(wins: int, draws: int, losses: int) -> MatchResults:
+    winners = [A] * wins + [DRAW] * draws + [B] * losses
+    return MatchResults(tuple(MatchRecord(index=i, seed=i, region=0, players=("p", "q"), side_a=0, winner=w, length=1,
+                                          shots=(0, 0), hits=(0, 0)) for i, w in enumerate(winners)))
+
+
+def test_the_printed_interval_is_the_wilson_interval_of_a_known_binomial_case():
+    # 9 successes in 10: the Wilson 95% interval is 0.5958-0.9821 (a draw counts half: 8 wins and 2 draws)
+    assert "score 90.0% (95% interval 59.6-98.2%)" in describe("p", _results(9, 0, 1))
+    assert "score 90.0% (95% interval 59.6-98.2%)" in describe("p", _results(8, 2, 0))
+    assert "score 50.0% (95% interval 40.4-59.6%)" in describe("p", _results(50, 0, 50))

@@ -34,6 +34,8 @@ import copy
 import json
 import logging
 import math
+import multiprocessing
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -93,12 +95,10 @@ def run(config: TrainConfig, run_dir: Path, stop: threading.Event | None = None)
         if stop.is_set():
             log.warning("stopped in arm %s; continue with: python -m league.run resume=%s", arm, run_dir)
             return None
-    results = {}
-    for arm in ARMS:
-        results[arm] = measure(arm_config_of(config, arm), run_dir / arm, opponent, stop)
-        if results[arm] is None:
-            log.warning("stopped while measuring; continue with: python -m league.run resume=%s", run_dir)
-            return None
+    results = measure_arms(config, run_dir, opponent, stop)
+    if results is None:
+        log.warning("stopped while measuring; continue with: python -m league.run resume=%s", run_dir)
+        return None
     return write_results(config, run_dir, opponent, results)
 
 
@@ -196,8 +196,42 @@ def _cached(path: Path, make):
     return json.loads(path.read_text())
 
 
-def measure(config: TrainConfig, arm_dir: Path, opponent: str, stop: threading.Event) -> dict | None:
-    """Every measurement of one arm (its curve, coverage and shooting range), each saved as made."""
+def measure_arms(config: TrainConfig, run_dir: Path, opponent: str, stop: threading.Event) -> dict | None:
+    """Both arms' measurements: side by side in two processes when the run trains with two or more
+    collector workers (the cores are there), else one after the other. None when stopped."""
+    arms = {arm: arm_config_of(config, arm) for arm in ARMS}
+    if config.collector.workers < 2:
+        results = {}
+        for arm, arm_config in arms.items():
+            results[arm] = measure(arm_config, run_dir / arm, opponent, stop)
+            if results[arm] is None:
+                return None
+        return results
+    pool = multiprocessing.get_context("spawn").Pool(len(arms), initializer=_measuring_process)
+    try:
+        jobs = {arm: pool.apply_async(measure, (arm_config, run_dir / arm, opponent))
+                for arm, arm_config in arms.items()}
+        while not all(job.ready() for job in jobs.values()):
+            if stop.wait(1.0):
+                return None  # what was measured is saved; the rest is measured on resume
+        return {arm: job.get() for arm, job in jobs.items()}
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+def _measuring_process() -> None:
+    """A measuring process: one torch thread; signals are the parent's to handle (it ends the process)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    torch.set_num_threads(1)
+    logging.basicConfig(level=logging.INFO, format="[%(asctime)s][%(name)s][%(levelname)s] - %(message)s")
+
+
+def measure(config: TrainConfig, arm_dir: Path, opponent: str, stop: threading.Event | None = None) -> dict | None:
+    """Every measurement of one arm (its curve, coverage and shooting range), each saved as made;
+    None when ``stop`` is set before the end."""
+    stop = stop if stop is not None else threading.Event()
     out_dir = arm_dir / "measurements"
     out_dir.mkdir(exist_ok=True)
     p, arena = config.paper, config.env
