@@ -4,8 +4,10 @@
 
 PLAYER is ``random``, a BT level (``bt_medium``), ``policy:<weights file>[@<model preset>]``,
 or a training run's directory: then every checkpoint of the run is played in
-turn, giving the win rate over training (a curve; ``--plot`` draws it).
-Matches cycle over the eight spawn regions and alternate spawn slots.
+turn, giving the win rate over training (a curve; ``--plot`` draws it), in the
+arena the run trained in (its map, timeout and NSRL rules; ``--map-size`` and
+``--max-steps`` override them). Matches cycle over the eight spawn regions and
+alternate spawn slots.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from envs import make_config
 from league.figures import plot_winrate, wilson_interval
 from league.match import MatchResults, play_matches
 from league.players import PlayerFactory, make_player_factory
@@ -31,18 +34,27 @@ def describe(name: str, results: MatchResults) -> str:
             f"score {100 * score / max(results.matches, 1):.1f}% (95% interval {100 * lo:.1f}-{100 * hi:.1f}%)")
 
 
+def run_config(run_dir: Path):
+    """The training config a run directory saved (``config.yaml``)."""
+    from omegaconf import OmegaConf
+
+    from league.train.config import to_train_config
+
+    if not (run_dir / "config.yaml").is_file():
+        raise SystemExit(f"{run_dir} is not a training run: it has no config.yaml")
+    return to_train_config(OmegaConf.load(run_dir / "config.yaml"))
+
+
 def run_checkpoints(run_dir: Path):
     """(frames, player factory) of every checkpoint of a training run, oldest first."""
     import torch
-    from omegaconf import OmegaConf
 
     from league.train.checkpoints import list_checkpoints
-    from league.train.config import to_train_config
     from league.train.opponents import FrozenPolicy, PolicyPlayer
     from models.policy import build_policy
     from models.snapshots import save_policy_weights
 
-    config = to_train_config(OmegaConf.load(run_dir / "config.yaml"))
+    config = run_config(run_dir)
     scratch = Path(tempfile.mkdtemp(prefix="evaluate-"))
     for path in list_checkpoints(run_dir / "checkpoints"):
         state = torch.load(path, map_location="cpu", weights_only=True)
@@ -61,19 +73,24 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--opponent", default="bt_easy")
     parser.add_argument("--matches", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0), metavar=("W", "H"))
-    parser.add_argument("--max-steps", type=int, default=1500)
+    parser.add_argument("--map-size", type=float, nargs=2, default=None, metavar=("W", "H"),
+                        help="default: a run's own, else 1000 400")
+    parser.add_argument("--max-steps", type=int, default=None, help="default: a run's own, else 1500")
     parser.add_argument("--plot", default=None, help="with a run directory: write the win-rate curve here")
     args = parser.parse_args(argv)
     if args.matches < 1:
         parser.error("--matches must be at least 1")
-    env = dict(map_size=tuple(args.map_size), max_steps=args.max_steps)
+    overrides = {} if args.map_size is None else {"map_size": tuple(args.map_size)}
+    if args.max_steps is not None:
+        overrides["max_steps"] = args.max_steps
     opponent = make_player_factory(args.opponent)
     run_dir = Path(args.player)
     if run_dir.is_dir():
+        # the game the run was trained in: a pure-RL run is measured without the NSRL rules
+        arena = make_config(run_config(run_dir).env, **overrides)
         curve = []
         for frames, player in run_checkpoints(run_dir):
-            results = evaluate_player(player, opponent, args.matches, args.seed, **env)
+            results = evaluate_player(player, opponent, args.matches, args.seed, config=arena)
             print(describe(f"{run_dir.name} at {frames} frames", results), flush=True)
             curve.append((frames, results.wins + 0.5 * results.draws, results.matches))
         if not curve:
@@ -82,7 +99,8 @@ def main(argv: list[str] | None = None) -> None:
             plot_winrate({run_dir.name: curve}, Path(args.plot), args.opponent, measure="score (a draw counts half)")
             print(f"wrote {args.plot}")
         return
-    results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, **env)
+    arena = make_config(**{"max_steps": 1500, **overrides})
+    results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, config=arena)
     print(describe(f"{args.player} vs {args.opponent}", results))
 
 

@@ -1,8 +1,11 @@
 """python -m league.evaluate: any player, or every checkpoint of a run, against an opponent."""
 
+import pytest
 import torch
 from omegaconf import OmegaConf
 
+from envs import make_config
+from league import evaluate
 from league.evaluate import describe, main
 from league.match import A, B, DRAW, MatchRecord, MatchResults
 from league.train.checkpoints import save_checkpoint
@@ -33,6 +36,26 @@ def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "at 256 frames" in out and "at 512 frames" in out
     assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
+    config = TrainConfig()
+    config.model = load_model_config("small")
+    config.env = make_config(map_size=(200.0, 160.0), max_steps=80, nsrl={"navmesh": False, "shooting_rules": False})
+    (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+    save_checkpoint(tmp_path / "checkpoints", {"networks": build_policy(config.model).networks.state_dict(),
+                                               "counters": {"frames": 256, "updates": 1}}, 1, keep=5)
+    arenas = []
+    monkeypatch.setattr(evaluate, "play_matches", lambda a, b, seeds, config: arenas.append(config) or _results(1, 0, 0))
+    main([str(tmp_path), "--matches", "1"])
+    main([str(tmp_path), "--matches", "1", "--max-steps", "40"])
+    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
+        ((200.0, 160.0), 80, False, False), ((200.0, 160.0), 40, False, False)]
+
+
+def test_a_directory_that_is_not_a_run_is_refused(tmp_path):
+    with pytest.raises(SystemExit, match="is not a training run: it has no config.yaml"):
+        main([str(tmp_path)])
 
 
 def _results(wins: int, draws: int, losses: int) -> MatchResults:

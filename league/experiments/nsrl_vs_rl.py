@@ -51,12 +51,14 @@ from league.experiments.scenarios import (
     Episode, coverage_arena, coverage_episodes, range_arena, range_episodes, record, with_rules,
 )
 from league.figures import (
-    COVERAGE_CELL, coverage_counts, coverage_fraction, impact_offsets, plot_bullets, plot_coverage, plot_winrate,
-    walkable_cells, wilson_interval,
+    COVERAGE_CELL, coverage_counts, impact_offsets, plot_bullets, plot_coverage, plot_winrate, walkable_cells,
+    wilson_interval,
 )
+from league.matchmaking import NUM_REGIONS
 from league.players import BTPlayer
 from league.train.checkpoints import list_checkpoints, load_latest
 from league.train.config import ConfigError, TrainConfig
+from league.train.loop import train
 from league.train.opponents import FrozenPolicy, PolicyPlayer
 from models.policy import build_policy
 from models.snapshots import save_policy_weights
@@ -65,7 +67,6 @@ log = logging.getLogger(__name__)
 # arm -> (NSRL rules on, label in the figures)
 ARMS = {"nsrl": (True, "NSRL (rules on)"), "rl": (False, "pure RL (rules off)")}
 TARGET = "bt_static"  # the shooting range's target
-REGIONS = 8
 # Evaluation seeds, apart from any training seed: the same matches for every snapshot and both arms.
 EVAL_SEED, COVERAGE_SEED, RANGE_SEED = 1_000_000, 2_000_000, 3_000_000
 
@@ -73,8 +74,6 @@ EVAL_SEED, COVERAGE_SEED, RANGE_SEED = 1_000_000, 2_000_000, 3_000_000
 def run(config: TrainConfig, run_dir: Path, stop: threading.Event | None = None) -> dict | None:
     """Train both arms (or continue the one in progress), measure them, write the figures and
     results. Returns the results, or None when stopped before the end (continue with resume)."""
-    from league.train.loop import train
-
     stop = stop if stop is not None else threading.Event()
     try:
         opponent = _opponent_level(config)
@@ -169,7 +168,8 @@ def _bt(level: str, arena: ArenaConfig):
 
 def eval_episodes(matches: int) -> list[Episode]:
     """Evaluation matches: the regions in turn, each from both spawn slots in turn."""
-    return [Episode(seed=EVAL_SEED + i, region=i % REGIONS, learner_slot=(i // REGIONS) % 2) for i in range(matches)]
+    return [Episode(seed=EVAL_SEED + i, region=i % NUM_REGIONS, learner_slot=(i // NUM_REGIONS) % 2)
+            for i in range(matches)]
 
 
 def _json(value) -> str:
