@@ -1,7 +1,8 @@
 """Speed of the training loop: end to end, and collection against the raw env.
 
     python benchmarks/train_throughput.py [--updates N] [--lanes N] [--model default|small] [--skip-train]
-                                          [KEY=VALUE ...]   # overrides of the end-to-end config, e.g. algo.epochs=1
+                                          [--modes sync async ray] [KEY=VALUE ...]
+    # KEY=VALUE: overrides of every end-to-end run's config, e.g. algo.epochs=1
 
 Prints three figures, in agent-steps/s (a frame is one step of one match, two agents acting):
 
@@ -12,13 +13,17 @@ Prints three figures, in agent-steps/s (a frame is one step of one match, two ag
   in the same single process and thread; its ratio to the raw figure is the cost of the
   TorchRL path;
 * end to end: ``league.train.loop.train`` with the default config (mirror self-play on the
-  paper's map, 2 collector workers, the default network, PPO) for ``--updates`` updates, wall
-  time of the loop, collection and learning split.
+  paper's map, the default network) for ``--updates`` updates, wall time of the loop, in each
+  mode of ``MODES``: synchronous PPO over 2 worker processes (the default), asynchronous
+  (``algo=impala``: one worker collecting while the learner learns, V-trace) and the Ray
+  backend (``collector=ray``: the synchronous setup with its 2 workers as actors of a local
+  2-CPU Ray instance). The first update of each run (starting the workers) is not timed.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import tempfile
 import time
@@ -115,6 +120,15 @@ def train_rate(updates: int, overrides: list[str]) -> dict[str, float]:
             "frames_per_batch": config.frames_per_batch}
 
 
+# mode -> config overrides of its end-to-end run.
+MODES = {
+    "sync": [],
+    # One worker: on 2 cores it collects on one while the learner learns on the other.
+    "async": ["algo=impala", "collector.workers=1"],
+    "ray": ["collector=ray", "collector.ray_num_cpus=2"],
+}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--lanes", type=int, default=16, help="matches side by side for the collection figures")
@@ -124,6 +138,8 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=6, help="timed updates of the end-to-end run")
     parser.add_argument("--rounds", type=int, default=3, help="raw and TorchRL measured in turn, median of each")
     parser.add_argument("--skip-train", action="store_true", help="only the collection figures")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES),
+                        help="end-to-end runs to time (ray: skipped when Ray is not installed)")
     parser.add_argument("overrides", nargs="*", help="KEY=VALUE overrides of the end-to-end run's config")
     args = parser.parse_args()
 
@@ -139,13 +155,24 @@ def main() -> None:
           f"and thread")
     print(f"raw env + policy:     {raw:8,.0f} agent-steps/s")
     print(f"TorchRL collection:   {collected:8,.0f} agent-steps/s  ({100 * collected / raw:.0f}% of raw)")
-    if not args.skip_train:
-        result = train_rate(args.updates, args.overrides)
-        print(f"end to end (default config {' '.join(args.overrides)}, {os.cpu_count()} cores, {args.updates} "
-              f"updates of {result['frames_per_batch']} frames): {result['agent_steps_per_s']:8,.0f} agent-steps/s")
-        print(f"  of which collection {result['collect']:,.0f} and learning {result['learn']:,.0f} agent-steps/s "
-              f"(medians; the two phases take turns)")
-
+    if args.skip_train:
+        return
+    rates = {}
+    for mode in args.modes:
+        if mode == "ray" and importlib.util.find_spec("ray") is None:
+            print("ray: skipped, Ray is not installed (pip install -e '.[ray]')")
+            continue
+        result = train_rate(args.updates, [*MODES[mode], *args.overrides])
+        rates[mode] = result["agent_steps_per_s"]
+        print(f"end to end, {mode:5s} ({' '.join(MODES[mode] + args.overrides) or 'default config'}; {os.cpu_count()} "
+              f"cores, {args.updates} updates of {result['frames_per_batch']} frames): "
+              f"{result['agent_steps_per_s']:8,.0f} agent-steps/s")
+        print(f"  waiting for collection {result['collect']:,.0f}, learning {result['learn']:,.0f} agent-steps/s "
+              f"(medians of each phase's own rate)")
+    if "sync" in rates:
+        for mode in ("async", "ray"):
+            if mode in rates:
+                print(f"{mode} / sync: {rates[mode] / rates['sync']:.2f}")
 
 if __name__ == "__main__":
     main()

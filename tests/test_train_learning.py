@@ -1,11 +1,13 @@
-"""Learning (slow, a few minutes on 2 cores): on the small arena against a fixed
-easy opponent (uniformly random legal actions), PPO raises the win rate of the
-policy it starts from by a clear, statistically meaningful margin, measured on
-evaluation matches apart from training."""
+"""Learning (slow, a few minutes on 2 cores each): on the small arena against a
+fixed easy opponent (uniformly random legal actions), PPO raises the win rate of
+the policy it starts from by a clear, statistically meaningful margin, measured
+on evaluation matches apart from training; and the asynchronous mode learns no
+worse than the synchronous one in the same wall-clock time."""
 
 from __future__ import annotations
 
 import math
+import threading
 from pathlib import Path
 
 import pytest
@@ -30,16 +32,26 @@ def _z(before: Evaluation, after: Evaluation) -> float:
     return (after.win_rate - before.win_rate) / se
 
 
-@pytest.mark.slow
-def test_training_against_a_random_player_raises_the_win_rate_clearly(tmp_path):
+def _config(*overrides: str):
     register_schema()
     OmegaConf.register_new_resolver("resume_or", lambda resume, fresh: resume if resume else fresh, replace=True)
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[
-            "env=small", "model=small", "league=random", "algo=fast", "collector.workers=0", "collector.lanes=16",
-            "collector.steps_per_batch=64", "collector.total_frames=120000", "threads=1",
-            "logger.tensorboard=false", "logger.progress_bar=false"])
-    config = to_train_config(cfg)
+            "env=small", "model=small", "league=random", "algo=fast", "collector.lanes=16",
+            "collector.steps_per_batch=64", "threads=1", "logger.tensorboard=false", "logger.progress_bar=false",
+            *overrides])
+    return to_train_config(cfg)
+
+
+def _trained(config, run_dir: Path):
+    policy = build_policy(config.model)
+    policy.networks.load_state_dict(read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["networks"])
+    return policy
+
+
+@pytest.mark.slow
+def test_training_against_a_random_player_raises_the_win_rate_clearly(tmp_path):
+    config = _config("collector.workers=0", "collector.total_frames=120000")
     torch.set_num_threads(1)
     torch.manual_seed(config.seed)  # the initialisation train() starts from
     policy = build_policy(config.model)
@@ -56,3 +68,32 @@ def test_training_against_a_random_player_raises_the_win_rate_clearly(tmp_path):
     assert after.win_rate - before.win_rate >= 0.15, (before, after)
     assert _z(before, after) > 3.3, (before, after)  # one-sided p < 0.0005
     assert low > high, (before.wilson_interval(), after.wilson_interval())
+
+
+BUDGET_S = 150.0  # wall-clock seconds of training for each mode
+
+
+@pytest.mark.slow
+def test_async_learns_no_worse_than_sync_in_the_same_wall_clock_time(tmp_path):
+    """Both with one worker on the 2 cores; sync takes turns collecting and learning, async does
+    both at once (V-trace over the lag). Same seeds, hyper-parameters and evaluation matches."""
+    opponent = OpponentEntry(kind="random")
+    results = {}
+    for mode in ("sync", "async"):
+        config = _config("collector.workers=1", "collector.total_frames=100000000", f"algo.mode={mode}")
+        stop = threading.Event()
+        timer = threading.Timer(BUDGET_S, stop.set)
+        timer.start()
+        try:
+            counters = train(config, tmp_path / mode, stop=stop)
+        finally:
+            timer.cancel()
+        results[mode] = (counters.frames, evaluate(_trained(config, tmp_path / mode), config.env, opponent, MATCHES,
+                                                   lanes=20, seed=1234))
+    (sync_frames, sync), (async_frames, asynchronous) = results["sync"], results["async"]
+    assert async_frames > sync_frames, results  # the point of the mode: more frames in the same time
+    assert asynchronous.win_rate >= 0.3, results  # it learned (the initial policy wins about 1 in 8)
+    # No worse: within two standard errors of the difference (about 0.1 at 200 matches each).
+    se = math.sqrt(sync.win_rate * (1 - sync.win_rate) / sync.matches
+                   + asynchronous.win_rate * (1 - asynchronous.win_rate) / asynchronous.matches)
+    assert asynchronous.win_rate >= sync.win_rate - 2 * max(se, 0.02), results

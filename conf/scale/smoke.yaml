@@ -11,6 +11,8 @@ collector:
   total_frames: 2560
 algo:
   minibatch_size: 256
+league:
+  eval_matches: 8         # bt_curriculum's evaluation rounds
 logger:
   console_every: 1
   checkpoint_seconds: 15

@@ -60,12 +60,14 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
     make_env = functools.partial(make_match_env, config.env, c.lanes, config.league, config.model)
     sync = config.algo.mode == "sync"
     if c.backend == "ray":
-        collector = _ray_collector(config, make_env, actor, sync)
+        collector = _ray_collector(config, make_env, actor, sync, seed)
     elif c.workers == 0:
         collector = Collector(make_env(seed=seed), actor, frames_per_batch=config.frames_per_batch,
                               total_frames=-1, use_buffers=True)
     else:
-        collector = Collector(make_env, actor, num_collectors=c.workers, sync=sync,
+        # Each worker's env seeded apart from the start: the collector resets its envs before set_seed.
+        make_envs = [functools.partial(make_env, seed=seed + 1000 * i) for i in range(c.workers)]
+        collector = Collector(make_envs, actor, backend="process", num_collectors=c.workers, sync=sync,
                               frames_per_batch=config.frames_per_batch, total_frames=-1, use_buffers=True,
                               track_policy_version=True,
                               num_threads=1,  # one thread per worker: the workers fill the cores
@@ -75,7 +77,7 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
     return collector
 
 
-def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, sync: bool):
+def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, sync: bool, seed: int):
     """TorchRL's ``RayCollector``: one Ray actor per worker, each a ``Collector`` over ``lanes`` matches.
 
     The env factory and the acting policy travel to the actors pickled; the
@@ -92,7 +94,7 @@ def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, s
     # log_to_driver off: each actor prints its whole collector otherwise; its errors still reach the learner.
     init |= {"include_dashboard": False, "log_to_driver": False, "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": "1",
                                                                       "OMP_NUM_THREADS": "1"}}}
-    return RayCollector([make_env] * c.workers, actor, sync=sync, frames_per_batch=config.frames_per_batch,
+    return RayCollector([functools.partial(make_env, seed=seed + 1000 * i) for i in range(c.workers)], actor, sync=sync, frames_per_batch=config.frames_per_batch,
                         # RayCollector counts down from total_frames (-1 would end it at once): endless enough.
                         total_frames=config.frames_per_batch * 10**12,
                         ray_init_config=init, remote_configs={"num_cpus": c.ray_cpus_per_worker},
