@@ -92,14 +92,14 @@ def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, s
     c = config.collector
     init = {"address": c.ray_address} if c.ray_address else {"num_cpus": c.ray_num_cpus or os.cpu_count()}
     # log_to_driver off: each actor prints its whole collector otherwise; its errors still reach the learner.
-    init |= {"include_dashboard": False, "log_to_driver": False, "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": "1",
-                                                                      "OMP_NUM_THREADS": "1"}}}
-    return RayCollector([functools.partial(make_env, seed=seed + 1000 * i) for i in range(c.workers)], actor, sync=sync, frames_per_batch=config.frames_per_batch,
+    init |= {"include_dashboard": False, "log_to_driver": False,
+             "runtime_env": {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}}
+    make_envs = [functools.partial(make_env, seed=seed + 1000 * i) for i in range(c.workers)]
+    return RayCollector(make_envs, actor, sync=sync, frames_per_batch=config.frames_per_batch,
                         # RayCollector counts down from total_frames (-1 would end it at once): endless enough.
                         total_frames=config.frames_per_batch * 10**12,
                         ray_init_config=init, remote_configs={"num_cpus": c.ray_cpus_per_worker},
                         collector_kwargs={"use_buffers": True, "track_policy_version": True})
-
 
 def batches(collector):
     """The collector's batches as ``[lanes, time]``: a synchronous Ray collector stacks its workers'
