@@ -123,8 +123,9 @@ def train_rate(updates: int, overrides: list[str]) -> dict[str, float]:
 # mode -> config overrides of its end-to-end run.
 MODES = {
     "sync": [],
-    # One worker: on 2 cores it collects on one while the learner learns on the other.
-    "async": ["algo=impala", "collector.workers=1"],
+    # One worker of 32 lanes (a batch of 4,096 frames, as sync's 2 x 16): on 2 cores it collects on one
+    # while the learner learns on the other.
+    "async": ["algo=impala", "collector.workers=1", "collector.lanes=32"],
     "ray": ["collector=ray", "collector.ray_num_cpus=2"],
 }
 

@@ -60,7 +60,9 @@ class ArenaParallelEnv(ParallelEnv):
     values of every head are ``head_masks``. ``reset(options={"region": k})``
     spawns in region k (0-7); ``options={"spawn": [(x0, y0), (x1, y1)]}`` puts
     the agents at given points, facing a random way or, as (x, y, yaw), a given
-    one (scenarios such as a shooting range).
+    one (scenarios such as a shooting range); ``options={"nsrl_agents":
+    ["player_0"]}`` applies the config's NSRL rules to those agents only (an
+    opponent that plays the same whether or not the learner has the rules).
     """
 
     metadata = {"name": "arena_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
@@ -91,9 +93,14 @@ class ArenaParallelEnv(ParallelEnv):
         options = dict(options or {})
         region = options.pop("region", self.config.region)
         spawn = options.pop("spawn", None)
+        nsrl_agents = options.pop("nsrl_agents", self.possible_agents)
         if options:
             # Not an error: PettingZoo's own API test passes options of its own.
-            warnings.warn(f"reset: ignoring unknown option(s) {sorted(options)}; known: region, spawn", stacklevel=2)
+            warnings.warn(f"reset: ignoring unknown option(s) {sorted(options)}; known: region, spawn, nsrl_agents",
+                          stacklevel=2)
+        if isinstance(nsrl_agents, str) or not set(nsrl_agents) <= set(self.possible_agents):
+            raise ValueError(f"reset: nsrl_agents={nsrl_agents!r}, expected a list of agents from "
+                             f"{self.possible_agents} (those the config's NSRL rules apply to)")
         if region is not None and not (isinstance(region, (int, np.integer)) and 0 <= region < 8):
             raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
         if spawn is not None:
@@ -101,7 +108,8 @@ class ArenaParallelEnv(ParallelEnv):
             if spawn.shape not in ((NUM_AGENTS, 2), (NUM_AGENTS, 3)) or not np.isfinite(spawn).all():
                 raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres, "
                                  f"or (x, y, yaw) with yaw in radians")
-        self.core.reset(self._np_random, None if region is None else int(region), spawn)
+        self.core.reset(self._np_random, None if region is None else int(region), spawn,
+                        nsrl=[a in nsrl_agents for a in self.possible_agents])
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
 

@@ -42,8 +42,8 @@ NUM_AGENTS = 2
  # shooting rules: time and angular offset (yaw, pitch) of the last rule-placed shot
  S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH,
  # decisions in a row that a running path made no progress
- S_NAV_STALL) = range(73)
-NUM_STATE = 73
+ S_NAV_STALL, S_NSRL) = range(74)
+NUM_STATE = 74
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -443,7 +443,8 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
     """Fire one round from a at b. Returns the next random index."""
     ox, oy, oz = eye_position(st, a)
     t = world[W_TIME]
-    if prm[P_RULES] > 0 and st[a, S_VISIBLE] > 0 and _barrel_on_target(st, a, prm, parts_b, ox, oy, oz):
+    if (prm[P_RULES] > 0 and st[a, S_NSRL] > 0 and st[a, S_VISIBLE] > 0
+            and _barrel_on_target(st, a, prm, parts_b, ox, oy, oz)):
         yaw, pitch = _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, rand[ri], rand[ri + 1])
     else:
         s = st[a, S_SPREAD] * math.pi / 180.0
@@ -1057,7 +1058,7 @@ def _write_masks(st, world, prm, a, M):
     M[:] = 1
     # navmesh: a running path holds path_type to "keep"; new requests only on a time slice
     pt = H_OFFSETS[sp.H_PATH_TYPE]
-    if prm[P_NAVMESH] == 0:
+    if prm[P_NAVMESH] == 0 or st[a, S_NSRL] == 0:
         M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_KEEP] = M[pt + sp.PATH_NAVMESH_COVER] = 0
     elif st[a, S_NAV_RUNNING] > 0:
         M[pt + sp.PATH_ATOMIC] = M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_COVER] = 0
@@ -1228,9 +1229,11 @@ class ArenaCore:
 
     # -- episode ---------------------------------------------------------------
 
-    def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None) -> None:
+    def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None,
+              nsrl=(True, True)) -> None:
         """Spawn both agents in one region, out of each other's sight; or, for a
-        scenario, at ``spawn = ((x0, y0), (x1, y1))`` (or with a third value, yaw) as given."""
+        scenario, at ``spawn = ((x0, y0), (x1, y1))`` (or with a third value, yaw) as given.
+        ``nsrl[a]``: the config's NSRL rules (navmesh paths, rule-based shooting) apply to agent a."""
         self.rng = rng
         if region is None:
             region = int(rng.integers(len(self.regions)))
@@ -1246,6 +1249,7 @@ class ArenaCore:
             st[a, S_MAG] = self.config.rifle.magazine
             st[a, S_RESERVE] = self.config.rifle.reserve
             st[a, S_ALIVE] = 1.0
+            st[a, S_NSRL] = float(bool(nsrl[a]))
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER

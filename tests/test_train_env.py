@@ -190,3 +190,41 @@ def test_a_snapshot_opponent_picks_up_new_weights_at_its_next_match(small, tmp_p
     save_policy_weights(second.networks, path)
     source(0, rng)  # the next match
     assert torch.equal(net.value_head[0].weight, second.networks.value_head[0].weight)
+
+
+@pytest.mark.parametrize("opponent_nsrl", [True, False])
+def test_the_nsrl_rules_reach_the_opponent_only_when_asked(small, opponent_nsrl):
+    """league.opponent_nsrl=false: the rules are the learner's seat's alone against a player opponent
+    (its navmesh paths masked, its rounds aimed raw), both seats' in mirror matches."""
+    from envs.sim import S_NSRL
+
+    import dataclasses
+
+    # The enemy's true position is known: a navmesh path to it is legal on every time slice.
+    arena = dataclasses.replace(ARENA, nsrl=dataclasses.replace(ARENA.nsrl, navmesh_true_target=True)).validate()
+    env = MatchEnv(arena, 4, _mixture([{"kind": "random"}, {"kind": "mirror"}], small), seed=3,
+                   opponent_nsrl=opponent_nsrl)
+    data = _play(env, 30)
+    navmesh = [sp.HEAD_OFFSETS[sp.H_PATH_TYPE] + v
+               for v in (sp.PATH_NAVMESH_TARGET, sp.PATH_NAVMESH_KEEP, sp.PATH_NAVMESH_COVER)]
+    masks = data.get(("player", "observation", "head_masks"))[..., navmesh]
+    mirror = (data.get("opponent_kind") == MIRROR)[..., 0]
+    assert mirror.any() and (~mirror).any()
+    for lane in env.lanes:  # the matches in progress
+        rules = lane.arena.core.state[:, S_NSRL]
+        expected = opponent_nsrl or lane.matchup.kind == MIRROR
+        assert rules[AGENTS.index(lane.agent(LEARNER))] == 1.0
+        assert rules[AGENTS.index(lane.agent(OPPONENT))] == float(expected)
+    opponent_masks = masks[~mirror][:, OPPONENT]
+    assert opponent_masks.any() if opponent_nsrl else not opponent_masks.any()
+    assert masks[..., LEARNER, :].any()
+
+
+def test_nsrl_agents_must_name_agents_of_the_env():
+    from envs import parallel_env
+
+    env = parallel_env(config=ARENA)
+    with pytest.raises(ValueError, match="nsrl_agents='player_0'.*expected a list of agents"):
+        env.reset(seed=0, options={"nsrl_agents": "player_0"})
+    with pytest.raises(ValueError, match="nsrl_agents"):
+        env.reset(seed=0, options={"nsrl_agents": ["player_7"]})

@@ -7,3 +7,5 @@
 defaults:
   - override /league: bt_easy
 experiment: nsrl_vs_rl
+league:
+  opponent_nsrl: false   # the rules are the learner's only: the BT plays the same in both arms

@@ -133,7 +133,10 @@ def record(make_player: PlayerFactory, make_opponent: PlayerFactory, arena: Aren
             return
         player.reset(player_seed(episode.seed, 0))
         opponent.reset(player_seed(episode.seed, 1))
-        options = {} if episode.region is None else {"region": episode.region}
+        # The arena's NSRL rules are the measured player's alone: the opponent plays the same in every arm.
+        options = {"nsrl_agents": [AGENTS[episode.learner_slot]]}
+        if episode.region is not None:
+            options["region"] = episode.region
         if episode.spawn is not None:
             options["spawn"] = [tuple(p) for p in episode.spawn]
         lane.observations, infos = lane.env.reset(seed=episode.seed, options=options)

@@ -32,7 +32,8 @@ def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: 
     """``MatchEnv`` with ``InitTracker`` and the policy's LSTM-state primer (what the acting policy reads)."""
     opponents = make_opponent_source(league, model, arena.decision_hz)
     primer = build_policy(model).make_tensordict_primer()
-    return TransformedEnv(MatchEnv(arena, lanes, opponents, seed=seed), Compose(InitTracker(), primer))
+    env = MatchEnv(arena, lanes, opponents, seed=seed, opponent_nsrl=league.opponent_nsrl)
+    return TransformedEnv(env, Compose(InitTracker(), primer))
 
 
 def acting_policy(policy: Policy) -> TensorDictSequential:

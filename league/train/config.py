@@ -92,6 +92,9 @@ class LeagueConfig:
     source: str = "fixed"  # the OpponentSource class in league.train.opponents.SOURCES
     opponents: List[OpponentEntry] = field(default_factory=lambda: [OpponentEntry()])
     regions: Optional[List[int]] = None  # spawn regions drawn uniformly per match; null: the env config's
+    # the env's NSRL rules (env.nsrl) apply to the opponent too; false: to the learner's seat only, so that a
+    # BT opponent plays the same whether the learner has the rules or not (nsrl_vs_rl)
+    opponent_nsrl: bool = True
     # source league (league.train.opponents.LeagueSource): matchmaking over RUN_DIR/league.db
     store: Optional[str] = None  # the league database; league/run.py sets it to RUN_DIR/league.db
     latest_self: float = 0.35  # share of mirror matches against the current weights

@@ -81,9 +81,11 @@ class _Lane:
 class MatchEnv(EnvBase):
     """``lanes`` training matches with the learner in seat 0 (see the module doc)."""
 
-    def __init__(self, arena: ArenaConfig, lanes: int, opponents: OpponentSource, seed: int = 0):
+    def __init__(self, arena: ArenaConfig, lanes: int, opponents: OpponentSource, seed: int = 0,
+                 opponent_nsrl: bool = True):
         super().__init__(batch_size=torch.Size([lanes]), device="cpu")
         self.opponents = opponents
+        self.opponent_nsrl = opponent_nsrl  # false: the NSRL rules apply to the learner's seat only
         self.lanes = [_Lane(parallel_env(config=arena)) for _ in range(lanes)]
         self.rng = np.random.default_rng(seed)
         # Running totals of each lane's match: SEAT_TOTALS name -> [lanes, SEATS, width].
@@ -119,7 +121,9 @@ class MatchEnv(EnvBase):
         lane.seed = int(self.rng.integers(2 ** 31 - 1))
         if lane.matchup.player is not None:
             lane.matchup.player.reset(lane.seed + 1)
-        options = None if lane.matchup.region is None else {"region": lane.matchup.region}
+        options = {} if lane.matchup.region is None else {"region": lane.matchup.region}
+        if not self.opponent_nsrl and lane.matchup.kind != MIRROR:
+            options["nsrl_agents"] = [lane.agent(LEARNER)]
         lane.observations, infos = lane.arena.reset(seed=lane.seed, options=options)
         lane.region = int(infos[AGENTS[0]]["region"])
         for totals in self.totals.values():
