@@ -8,7 +8,8 @@
 
 Match ``i`` is played with ``seeds[i]`` in region ``regions[i % len(regions)]``;
 with ``swap_sides`` player A is ``player_0`` in even matches and ``player_1``
-in odd ones, so neither side of a spawn favours one player. The players are
+in odd ones, flipped every other round of the regions (when there is an even
+number of them), so every region is played from both sides. The players are
 reset at every match with seeds drawn from the match's seed, so the results
 are a pure function of the factories, seeds, regions and arena config.
 """
@@ -128,7 +129,10 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
     records = []
     for index, seed in enumerate(seeds):
         region = regions[index % len(regions)]
-        side_a = index % 2 if swap_sides else 0
+        # Sides alternate, and flip from one round of the regions to the next when there is an even
+        # number of them: every region is played from both sides.
+        flip = index // len(regions) if len(regions) % 2 == 0 else 0
+        side_a = (index + flip) % 2 if swap_sides else 0
         records.append(_play_one(env, players, names, index, int(seed), region, side_a))
     return MatchResults(tuple(records))
 

@@ -146,3 +146,13 @@ def test_random_player_is_reproducible_from_its_seed(arena):
     two.reset(11)
     for _ in range(20):
         assert np.array_equal(one.act(obs["player_0"]), two.act(obs["player_0"]))
+
+
+def test_every_region_is_played_from_both_sides():
+    from league.match import play_matches
+    from league.players import make_player_factory
+
+    results = play_matches(make_player_factory("random"), make_player_factory("random"), seeds=range(16),
+                           map_size=(200.0, 160.0), max_steps=3)
+    sides = {(r.region, r.side_a) for r in results.records}
+    assert sides == {(region, side) for region in range(8) for side in (0, 1)}
