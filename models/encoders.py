@@ -51,7 +51,7 @@ class DepthEncoder(nn.Module):
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
         lead = depth.shape[:-2]
-        x = self.convs(depth.reshape(-1, 1, *DEPTH_SHAPE))
+        x = self.convs(depth.reshape(-1, 1, *DEPTH_SHAPE).float())  # training batches carry it in float16
         return self.out(x.flatten(1)).reshape(*lead, -1)
 
 

@@ -58,6 +58,10 @@ MATCH_FACTS = ("opponent_kind", "opponent_id", "region", "learner_slot", "seed",
 _PARTS = ("basic", "opponent", "env", "depth", "lidar")
 _SHAPES = {"basic": (sp.BASIC.size,), "opponent": (sp.OPPONENT.size,), "env": (sp.ENV.size,),
            "depth": sp.DEPTH_SHAPE, "lidar": sp.LIDAR_SHAPE}
+# The depth image, four fifths of a step's bytes, is carried in half precision (a depth of up to
+# 100 m to within a few cm): batches move through shared memory, or Ray's object store, at 60 %
+# of the size. The encoder reads it as float32.
+_DTYPES = {"depth": torch.float16}
 
 
 @dataclass
@@ -94,7 +98,7 @@ class MatchEnv(EnvBase):
 
     def _make_specs(self, n: int) -> None:
         group = (n, SEATS)
-        parts = {p: Unbounded(shape=(*group, *_SHAPES[p])) for p in _PARTS}
+        parts = {p: Unbounded(shape=(*group, *_SHAPES[p]), dtype=_DTYPES.get(p, torch.float32)) for p in _PARTS}
         parts[sp.OBSERVATION_KEYS[-1]] = Binary(n=sp.MASK_SIZE, shape=(*group, sp.MASK_SIZE), dtype=torch.int8)
         seat = {"observation": Composite(parts, shape=group),
                 "learner": Categorical(2, shape=(*group, 1), dtype=torch.bool)}
@@ -179,6 +183,7 @@ class MatchEnv(EnvBase):
         n = len(self.lanes)
         seen = [lane.observations[lane.agent(seat)] for lane in self.lanes for seat in range(SEATS)]
         parts = {p: np.stack([o[p] for o in seen]).reshape(n, SEATS, *_SHAPES[p]) for p in _PARTS}
+        parts["depth"] = parts["depth"].astype(np.float16)
         masks = np.stack([o["head_masks"] for o in seen]).reshape(n, SEATS, sp.MASK_SIZE)
         learner = np.ones((n, SEATS, 1), bool)
         facts = np.empty((len(MATCH_FACTS), n, 1), np.int64)
