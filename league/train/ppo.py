@@ -69,14 +69,21 @@ def _device(policy: Policy) -> torch.device:
     return next(policy.networks.parameters()).device
 
 
+def _next_value_and_ends(data: TensorDictBase, policy: Policy, value: torch.Tensor):
+    """Each step's next value (the next step's, the bootstrap value after a lane's last) and its
+    ``done`` and ``terminated`` flags per seat, all like ``value``."""
+    next_value = torch.cat([value[:, 1:], bootstrap_values(data, policy).unsqueeze(1)], dim=1)
+    end = data.get(("next", "terminated")).unsqueeze(2).expand_as(value)
+    done = data.get(("next", "done")).unsqueeze(2).expand_as(value)
+    return next_value, done, end
+
+
 def gae_targets(data: TensorDictBase, policy: Policy, algo: AlgoConfig):
     """Synchronous PPO: ``(advantage, value_target, value)`` ``[lanes, T, seats, 1]`` by GAE over the
     collected values (the acting policy is the learner's)."""
     k = policy.keys
     value = data.get(k.agent(k.value))
-    next_value = torch.cat([value[:, 1:], bootstrap_values(data, policy).unsqueeze(1)], dim=1)
-    end = data.get(("next", "terminated")).unsqueeze(2).expand_as(value)
-    done = data.get(("next", "done")).unsqueeze(2).expand_as(value)
+    next_value, done, end = _next_value_and_ends(data, policy, value)
     advantage, value_target = generalized_advantage_estimate(
         algo.gamma, algo.gae_lambda, value, next_value, data.get(("next", *k.agent("reward"))), done, end,
         time_dim=1)
@@ -92,9 +99,7 @@ def vtrace_targets(data: TensorDictBase, policy: Policy, algo: AlgoConfig):
     with set_recurrent_mode(True):  # time is the batch's last dim; the LSTM starts from the stored state
         log_pi = policy.actor.get_dist(td).log_prob(td.get(k.agent(k.action))).unsqueeze(-1).to(data.device)
         value = policy.value_head(td).get(k.agent(k.value)).to(data.device)
-    next_value = torch.cat([value[:, 1:], bootstrap_values(data, policy).unsqueeze(1)], dim=1)
-    end = data.get(("next", "terminated")).unsqueeze(2).expand_as(value)
-    done = data.get(("next", "done")).unsqueeze(2).expand_as(value)
+    next_value, done, end = _next_value_and_ends(data, policy, value)
     advantage, value_target = vtrace(algo, log_pi, data.get(k.agent(k.log_prob)).unsqueeze(-1), value, next_value,
                                      data.get(("next", *k.agent("reward"))), done, end)
     return advantage, value_target, value
