@@ -4,6 +4,8 @@ and bad keys or values stop the run with a message naming them."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import pytest
@@ -53,7 +55,10 @@ def test_scale_smoke_shrinks_every_experiment(experiment):
     assert smoke.scale == "smoke"
     assert smoke.collector.total_frames <= 4096 and smoke.collector.workers <= 1
     assert smoke.env.max_steps <= 300
-    assert smoke.league == full.league and smoke.model == full.model  # what the run is about is kept
+    # What the run is about is kept; only sizes shrink (the curriculum's evaluation rounds among them).
+    assert smoke.league.eval_matches <= full.league.eval_matches
+    assert dataclasses.replace(smoke.league, eval_matches=full.league.eval_matches) == full.league
+    assert smoke.model == full.model
 
 
 def test_the_smoke_experiment_is_the_default_setup_at_smoke_scale():
