@@ -8,33 +8,14 @@ import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from league.train.checkpoints import list_checkpoints, read_checkpoint
 
-ROOT = Path(__file__).resolve().parents[1]
-SMOKE_FRAMES, SMOKE_BATCH = 2560, 256  # conf/scale/smoke.yaml: 1 worker x 4 lanes x 64 steps
-
-
-def _command(*overrides: str) -> list[str]:
-    return [sys.executable, "-m", "league.run", "logger.progress_bar=false", *overrides]
-
-
-def _run(*overrides: str, timeout: float = 300) -> tuple[int, str]:
-    result = subprocess.run(_command(*overrides), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, timeout=timeout)
-    return result.returncode, result.stdout
-
-
-def _scalars(run_dir: Path, tag: str) -> list[tuple[int, float]]:
-    events = EventAccumulator(str(run_dir / "tensorboard"))
-    events.Reload()
-    return [(e.step, e.value) for e in events.Scalars(tag)]
+# The program in a subprocess, as tests/test_train_run.py runs it.
+from test_train_run import ROOT, SMOKE_BATCH, SMOKE_FRAMES, _command, _run, _scalars
 
 
 def test_an_async_run_logs_policy_lag_and_resumes_after_a_kill(tmp_path):
