@@ -92,7 +92,18 @@ def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
     ("env.max_steps=0", "max_steps"),
     ("model.lidar_channels=[4,4,4,4,4]", "lidar_channels"),
     ("device=tpu", "device"),
+    ("algo.mode=impala", "algo.mode"),
+    ("algo.vtrace_c_clip=0", "algo.vtrace_rho_clip"),
+    ("collector.backend=slurm", "collector.backend"),
+    (("collector.workers=0", "algo.mode=async"), "collector.workers"),
+    (("collector.workers=0", "collector.backend=ray"), "collector.workers"),
 ])
 def test_a_value_out_of_range_is_a_config_error_naming_the_key(override, key):
     with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
-        to_train_config(_compose(override))
+        to_train_config(_compose(*(override if isinstance(override, tuple) else (override,))))
+
+
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="this machine has a GPU")
+def test_asking_for_a_gpu_where_there_is_none_is_a_config_error():
+    with pytest.raises(ConfigError, match="device='cuda'.*torch sees none"):
+        to_train_config(_compose("device=cuda"))

@@ -228,3 +228,29 @@ def test_nsrl_agents_must_name_agents_of_the_env():
         env.reset(seed=0, options={"nsrl_agents": "player_0"})
     with pytest.raises(ValueError, match="nsrl_agents"):
         env.reset(seed=0, options={"nsrl_agents": ["player_7"]})
+
+
+def test_training_batches_carry_the_depth_image_in_half_precision(small):
+    env = MatchEnv(ARENA, 2, _mixture([{"kind": "mirror"}], small), seed=0)
+    depth = env.reset().get(("player", "observation", "depth"))
+    assert depth.dtype == torch.float16 and env.observation_spec["player", "observation", "depth"].dtype == torch.float16
+
+
+def test_the_sampling_actor_never_scores_a_stored_action(small, monkeypatch):
+    """Collection leaves the last step's action in the tensordict: sampling must not teacher-force it."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from models.fake_data import fake_batch
+
+    policy = build_policy(small)
+    td = fake_batch(policy.keys, (3,), small.lstm_size)
+    with torch.no_grad():
+        policy.actor(td)  # the step's action, as a collector leaves it
+    calls = []
+    original = policy.networks.heads.teacher_forced
+    monkeypatch.setattr(policy.networks.heads, "teacher_forced", lambda *a: calls.append(1) or original(*a))
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # as collectors sample
+        policy.sampling_actor()(td.clone())
+        assert not calls
+        policy.actor(td.clone())
+    assert calls  # the loss's actor does score it
