@@ -23,6 +23,9 @@ class RewardWeights:
     navigation: float = 0.05  # per metre the distance to the opponent shrank this step
     hit_dealt: float = 1.0  # combat: per bullet that hit the opponent
     hit_taken: float = -1.0  # combat: per enemy bullet that hit us
+    damage_dealt: float = 0.05  # combat: per point of health taken from the opponent (a kill's worth: 5)
+    damage_taken: float = -0.05  # combat: per point of our health lost
+    aim: float = 0.02  # combat: per degree the barrel-to-target angle shrank since the last step, both in sight
     blind_fire: float = -0.05  # combat: per round fired while the opponent is not visible
     jitter: float = -0.02  # movement: a turn of 10 degrees or more reversing the last one
     posture_spam: float = -0.05  # movement: a posture change within 1 s of the previous one
@@ -46,6 +49,12 @@ class CombatantConfig:
     jump_speed: float = 3.5  # m/s upwards at take-off
     gravity: float = 9.81
     pitch_limit_deg: float = 60.0
+    # footsteps are heard within this many metres, by pace (as in the game the paper targets)
+    footsteps_walk_m: float = 8.0
+    footsteps_run_m: float = 20.0
+    footsteps_sprint_m: float = 35.0
+    footsteps_crouch_factor: float = 0.25  # crouched: a walk carries 2 m
+    footsteps_prone_factor: float = 0.1
 
 
 @dataclass
@@ -53,9 +62,12 @@ class RifleConfig:
     """The one rifle both sides carry."""
 
     magazine: int = 30
-    reserve: int = 90
+    reserve: int = 150
     rounds_per_minute: float = 600.0
     reload_seconds: float = 2.5
+    # a reload may start once the magazine is down to this fraction (an empty one reloads by itself), so a
+    # policy choosing at random is not reloading most of the time
+    reload_below_fraction: float = 0.25
     range: float = 400.0  # metres; bullets are instant rays
     spread_deg: float = 1.2  # hip-fire half-angle standing still
     spread_per_speed_deg: float = 0.4  # added per m/s of own speed
@@ -104,6 +116,9 @@ class ArenaConfig:
     view_range: float = 300.0  # metres beyond which the opponent is not seen
     depth_range: float = 100.0  # metres; the depth image saturates beyond
     lidar_range: float = 40.0
+    # every this many seconds each side learns where the other stands (0: never); a curriculum's help to
+    # find a silent opponent, set per match by the reset option intel_ping_s
+    intel_ping_s: float = 0.0
     render_mode: Optional[str] = None  # None or "rgb_array"
     combatant: CombatantConfig = field(default_factory=CombatantConfig)
     rifle: RifleConfig = field(default_factory=RifleConfig)
@@ -139,6 +154,10 @@ class ArenaConfig:
         need(self.terrain == "generated" or self.map_file is None, "terrain",
              "'generated' with a map_file (a saved map has its own terrain)")
         need(self.rifle.magazine >= 1, "rifle.magazine", ">= 1")
+        need(0.0 <= self.rifle.reload_below_fraction <= 1.0, "rifle.reload_below_fraction", "in [0, 1]")
+        need(self.intel_ping_s >= 0, "intel_ping_s", ">= 0 seconds (0: never)")
+        for key in ("walk_m", "run_m", "sprint_m", "crouch_factor", "prone_factor"):
+            need(getattr(self.combatant, f"footsteps_{key}") >= 0, f"combatant.footsteps_{key}", ">= 0")
         need(self.rifle.rounds_per_minute > 0, "rifle.rounds_per_minute", "> 0")
         need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,
              "rifle.rounds_per_minute", "at most one round per physics sub-step")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import warnings
 from typing import Any
 
@@ -15,6 +16,8 @@ from envs.config import ArenaConfig, make_config
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
+# reset(options=...) keys; the last three change one match only (a curriculum's stage).
+RESET_OPTIONS = ("region", "spawn", "nsrl_agents", "spawn_distance", "intel_ping_s", "penalty_scale")
 # What info[agent] holds each step (all fixed-shape numbers so TorchRL can spec them).
 INFO_KEYS = {
     "reward_terms": "the step's weighted reward terms, envs.sim.REWARD_TERMS order; they sum to the reward",
@@ -63,6 +66,10 @@ class ArenaParallelEnv(ParallelEnv):
     one (scenarios such as a shooting range); ``options={"nsrl_agents":
     ["player_0"]}`` applies the config's NSRL rules to those agents only (an
     opponent that plays the same whether or not the learner has the rules).
+    For one match, ``"spawn_distance": (min, max)`` metres, ``"intel_ping_s"``
+    (each side learns where the other stands every that many seconds; 0 never)
+    and ``"penalty_scale"`` (times the human-like penalties' weights, in [0, 1])
+    override the config: a curriculum's stage sets them.
     """
 
     metadata = {"name": "arena_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
@@ -94,10 +101,26 @@ class ArenaParallelEnv(ParallelEnv):
         region = options.pop("region", self.config.region)
         spawn = options.pop("spawn", None)
         nsrl_agents = options.pop("nsrl_agents", self.possible_agents)
+        spawn_distance = options.pop("spawn_distance", None)
+        intel_ping_s = options.pop("intel_ping_s", None)
+        penalty_scale = options.pop("penalty_scale", 1.0)
         if options:
             # Not an error: PettingZoo's own API test passes options of its own.
-            warnings.warn(f"reset: ignoring unknown option(s) {sorted(options)}; known: region, spawn, nsrl_agents",
+            warnings.warn(f"reset: ignoring unknown option(s) {sorted(options)}; known: {', '.join(RESET_OPTIONS)}",
                           stacklevel=2)
+        if spawn_distance is not None:
+            try:
+                lo, hi = (float(v) for v in spawn_distance)
+            except (TypeError, ValueError):
+                lo = hi = math.nan
+            if not (0 < lo <= hi < math.inf):
+                raise ValueError(f"reset: spawn_distance={spawn_distance!r}, expected (min, max) metres with "
+                                 f"0 < min <= max")
+            spawn_distance = (lo, hi)
+        if intel_ping_s is not None and not (_is_number(intel_ping_s) and 0 <= intel_ping_s < math.inf):
+            raise ValueError(f"reset: intel_ping_s={intel_ping_s!r}, expected seconds >= 0 (0: never) or None")
+        if not (_is_number(penalty_scale) and 0 <= penalty_scale <= 1):
+            raise ValueError(f"reset: penalty_scale={penalty_scale!r}, expected a number in [0, 1]")
         if isinstance(nsrl_agents, str) or not set(nsrl_agents) <= set(self.possible_agents):
             raise ValueError(f"reset: nsrl_agents={nsrl_agents!r}, expected a list of agents from "
                              f"{self.possible_agents} (those the config's NSRL rules apply to)")
@@ -109,7 +132,8 @@ class ArenaParallelEnv(ParallelEnv):
                 raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres, "
                                  f"or (x, y, yaw) with yaw in radians")
         self.core.reset(self._np_random, None if region is None else int(region), spawn,
-                        nsrl=[a in nsrl_agents for a in self.possible_agents])
+                        nsrl=[a in nsrl_agents for a in self.possible_agents], spawn_distance=spawn_distance,
+                        intel_ping_s=intel_ping_s, penalty_scale=float(penalty_scale))
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
 
@@ -228,6 +252,10 @@ def _hits_by_part(shots: np.ndarray) -> np.ndarray:
         if part >= 0:
             hits[int(part)] += 1
     return hits
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 def parallel_env(**overrides: Any) -> ArenaParallelEnv:

@@ -42,8 +42,11 @@ NUM_AGENTS = 2
  # shooting rules: time and angular offset (yaw, pitch) of the last rule-placed shot
  S_BURST_T, S_BURST_DYAW, S_BURST_DPITCH,
  # decisions in a row that a running path made no progress
- S_NAV_STALL, S_NSRL) = range(74)
-NUM_STATE = 74
+ S_NAV_STALL, S_NSRL,
+ # how far this step's footsteps carry (metres; 0: silent), and the barrel-to-target angle of the
+ # last step (radians; -1 when the target was not visible), for the aim shaping
+ S_NOISE_R, S_AIM_PREV) = range(76)
+NUM_STATE = 76
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -69,10 +72,12 @@ STEP_LIFT_LIDAR = 0.5  # the lidar ring is cast this high above the feet
 MAX_SHOTS_PER_STEP = 8
 
 # -- reward terms, in RewardWeights order ------------------------------------
-REWARD_TERMS = ("win", "lose", "draw", "navigation", "hit_dealt", "hit_taken", "blind_fire", "jitter",
-                "posture_spam", "exposed_under_fire")
-(R_WIN, R_LOSE, R_DRAW, R_NAV, R_HIT_DEALT, R_HIT_TAKEN, R_BLIND, R_JITTER, R_POSTURE_SPAM,
- R_EXPOSED) = range(len(REWARD_TERMS))
+REWARD_TERMS = ("win", "lose", "draw", "navigation", "hit_dealt", "hit_taken", "damage_dealt", "damage_taken",
+                "aim", "blind_fire", "jitter", "posture_spam", "exposed_under_fire")
+(R_WIN, R_LOSE, R_DRAW, R_NAV, R_HIT_DEALT, R_HIT_TAKEN, R_DMG_DEALT, R_DMG_TAKEN, R_AIM, R_BLIND, R_JITTER,
+ R_POSTURE_SPAM, R_EXPOSED) = range(len(REWARD_TERMS))
+# The "human-like" penalties, scaled by the reset option penalty_scale (a curriculum phases them in).
+HUMAN_LIKE_TERMS = (R_BLIND, R_JITTER, R_POSTURE_SPAM, R_EXPOSED)
 
 # -- shot event record: SHOT_FIELDS per shot --------------------------------
 SHOT_FIELDS = ("origin_x", "origin_y", "origin_z", "impact_x", "impact_y", "impact_z", "part", "damage")
@@ -84,8 +89,9 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_RELOAD_S, P_RANGE, P_SPREAD, P_SPREAD_SPEED, P_SPREAD_CROUCH, P_SPREAD_PRONE, P_SPREAD_ADS,
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
- P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE) = range(48)
-NUM_PARAMS = 48
+ P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE, P_RELOAD_BELOW, P_STEP_WALK,
+ P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F) = range(54)
+NUM_PARAMS = 54
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -136,8 +142,10 @@ LOCAL_CELL = sp.LOCAL_CELL
 TRACK_LEN = 8
 H_OFFSETS = np.array(sp.HEAD_OFFSETS, dtype=np.int64)
 DEPTH_H, DEPTH_W = sp.DEPTH_SHAPE
-NUM_RAND = 64
 RAND_PER_SHOT = 5
+NUM_RAND_SHOTS = 64  # the shots of a step draw from rand[:NUM_RAND_SHOTS] ...
+RAND_FOOTSTEPS = NUM_RAND_SHOTS  # ... and the heard footsteps' errors from the 2 * NUM_AGENTS after
+NUM_RAND = NUM_RAND_SHOTS + 2 * NUM_AGENTS
 
 
 # ===========================================================================
@@ -303,7 +311,10 @@ def _decide(st, world, a, act, prm):
     dyaw = YAW_DELTAS[act[sp.H_GUN_YAW]]
     st[a, S_YAW] = _wrap(st[a, S_YAW] + dyaw)
     lim = prm[P_PITCH_LIMIT]
-    st[a, S_PITCH] = _clip(st[a, S_PITCH] + PITCH_DELTAS[act[sp.H_GUN_PITCH]], -lim, lim)
+    if act[sp.H_GUN_PITCH] == sp.PITCH_LEVEL:
+        st[a, S_PITCH] = 0.0
+    else:
+        st[a, S_PITCH] = _clip(st[a, S_PITCH] + PITCH_DELTAS[act[sp.H_GUN_PITCH]], -lim, lim)
     prev = st[a, S_PREV_YAW_DELTA]
     st[a, S_PREV_YAW_DELTA] = dyaw
     jitter = abs(dyaw) >= math.radians(10.0) - 1e-9 and abs(prev) >= math.radians(10.0) - 1e-9 and dyaw * prev < 0
@@ -332,7 +343,7 @@ def _decide(st, world, a, act, prm):
     # special: ADS while chosen; reload when there is something to load
     special = act[sp.H_SPECIAL]
     reloading = st[a, S_RELOAD_LEFT] > 0
-    if special == sp.SPECIAL_RELOAD and not reloading and st[a, S_MAG] < prm[P_MAG] and st[a, S_RESERVE] > 0:
+    if special == sp.SPECIAL_RELOAD and not reloading and _may_reload(st, a, prm):
         st[a, S_RELOAD_LEFT] = prm[P_RELOAD_S]
         reloading = True
     st[a, S_ADS] = 1.0 if (special == sp.SPECIAL_ADS and not reloading and st[a, S_AIRBORNE] == 0) else 0.0
@@ -363,6 +374,16 @@ def _decide(st, world, a, act, prm):
     if st[a, S_ADS] > 0:
         speed *= prm[P_ADS_F]
     st[a, S_NAV_SPEED] = speed
+    # footsteps carry by pace and posture (sprint loudest, a crouched walk near silent)
+    noise = 0.0
+    if speed > 0.0:
+        noise = prm[P_STEP_WALK] if move == sp.MOVE_WALK else (prm[P_STEP_RUN] if move == sp.MOVE_RUN
+                                                                else prm[P_STEP_SPRINT])
+        if posture == ST_CROUCH:
+            noise *= prm[P_STEP_CROUCH_F]
+        elif posture == ST_PRONE:
+            noise *= prm[P_STEP_PRONE_F]
+    st[a, S_NOISE_R] = noise
     if navigating:
         pass  # the sub-steps steer along the path
     elif speed > 0.0:
@@ -379,6 +400,13 @@ def _decide(st, world, a, act, prm):
 # Body parts the shooting rule aims at, first visible wins: the torso is the
 # biggest and steadiest target, the head the most lethal, the legs the last resort.
 AIM_PRIORITY = (PART_TORSO, PART_HEAD, PART_LEGS)
+
+
+@njit(cache=True, inline="always")
+def _may_reload(st, a, prm):
+    """A reload may start: none runs, the magazine is down to the reload fraction and rounds are in reserve."""
+    return (st[a, S_RELOAD_LEFT] <= 0 and st[a, S_MAG] <= prm[P_RELOAD_BELOW] * prm[P_MAG]
+            and st[a, S_MAG] < prm[P_MAG] and st[a, S_RESERVE] >= 1)
 
 
 @njit(cache=True)
@@ -533,6 +561,39 @@ def _steer_along_path(st, a, path, dt):
     st[a, S_VY] = v * dy / d
 
 
+BODY_SEPARATION = 1.0  # metres between the two agents' centres that a move may not close below
+
+
+@njit(cache=True, inline="always")
+def _into_other_body(st, a, nx, ny):
+    """Moving a to (nx, ny) would bring it closer to the other agent than BODY_SEPARATION, and closer than
+    it is now (so two agents placed closer than that can still move apart)."""
+    b = 1 - a
+    if st[b, S_ALIVE] == 0:
+        return False
+    d_new = (nx - st[b, S_X]) ** 2 + (ny - st[b, S_Y]) ** 2
+    d_now = (st[a, S_X] - st[b, S_X]) ** 2 + (st[a, S_Y] - st[b, S_Y]) ** 2
+    return d_new < BODY_SEPARATION ** 2 and d_new < d_now
+
+
+@njit(cache=True)
+def _footsteps(st, world, a, b, prm, rand, ri):
+    """b hears a's footsteps when a moved this step and b is within how far they carry; the heard
+    position is off like gunfire's, by up to hearing_error of the distance."""
+    moved = st[a, S_DISP_F] * st[a, S_DISP_F] + st[a, S_DISP_L] * st[a, S_DISP_L] > 1e-4
+    if not moved or st[a, S_NOISE_R] <= 0.0 or st[b, S_ALIVE] == 0:
+        return
+    dist = math.sqrt((st[a, S_X] - st[b, S_X]) ** 2 + (st[a, S_Y] - st[b, S_Y]) ** 2)
+    if dist > st[a, S_NOISE_R]:
+        return
+    err = prm[P_HEAR_ERR] * dist * math.sqrt(rand[ri])
+    ang = 2.0 * math.pi * rand[ri + 1]
+    st[b, S_HEARD_X] = st[a, S_X] + err * math.cos(ang)
+    st[b, S_HEARD_Y] = st[a, S_Y] + err * math.sin(ang)
+    st[b, S_HEARD_Z] = st[a, S_Z]
+    st[b, S_HEARD_T] = world[W_TIME]
+
+
 @njit(cache=True)
 def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, n_shot, jitter_out, nav_path):
     """Advance the match by one decision. Returns True if someone died."""
@@ -563,6 +624,9 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             # horizontal move with sliding along whatever blocks it
             x, y = st[a, S_X], st[a, S_Y]
             nx, ny = x + st[a, S_VX] * dt, y + st[a, S_VY] * dt
+            if _into_other_body(st, a, nx, ny):
+                nx, ny = x, y  # bodies keep apart: the step that would overlap the other's is not taken
+                st[a, S_BLOCKED] = 1.0
             if nx != x or ny != y:
                 if not _blocked_at(blocked, cs, nx, ny):
                     st[a, S_X], st[a, S_Y] = nx, ny
@@ -603,9 +667,11 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             cool = st[a, S_FIRE_COOLDOWN] - dt
             if actions[a, sp.H_FIRE] == 1 and st[a, S_MAG] >= 1 and st[a, S_RELOAD_LEFT] <= 0:
                 if cool <= 0.0:
-                    ri = _shoot(st, world, a, b, prm, top, cs, rand, ri % (NUM_RAND - RAND_PER_SHOT), parts[b], shots,
-                                n_shot, pending)
+                    ri = _shoot(st, world, a, b, prm, top, cs, rand, ri % (NUM_RAND_SHOTS - RAND_PER_SHOT), parts[b],
+                                shots, n_shot, pending)
                     cool += prm[P_ROUND_PERIOD]
+                    if st[a, S_MAG] < 1 and st[a, S_RESERVE] >= 1:
+                        st[a, S_RELOAD_LEFT] = prm[P_RELOAD_S]  # an empty magazine reloads by itself
             else:
                 cool = max(cool, 0.0)
             st[a, S_FIRE_COOLDOWN] = cool
@@ -629,6 +695,8 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
         f, l = _local(st[a, S_YAW], st[a, S_X] - start_x[a], st[a, S_Y] - start_y[a])
         st[a, S_DISP_F], st[a, S_DISP_L] = f, l
         st[a, S_HEARD_COUNT] *= math.exp(-prm[P_DT] / 3.0)
+    for a in range(NUM_AGENTS):
+        _footsteps(st, world, a, 1 - a, prm, rand, RAND_FOOTSTEPS + 2 * a)
     world[W_STEP] += 1
     return died
 
@@ -1076,7 +1144,7 @@ def _write_masks(st, world, prm, a, M):
     if st[a, S_MAG] < 1 or reloading:
         M[H_OFFSETS[sp.H_FIRE] + 1] = 0
     lim = prm[P_PITCH_LIMIT] - 1e-9
-    for v in range(PITCH_DELTAS.shape[0]):
+    for v in range(PITCH_DELTAS.shape[0]):  # PITCH_LEVEL, after the deltas, is always legal
         d = PITCH_DELTAS[v]
         if (d > 0 and pitch >= lim) or (d < 0 and pitch <= -lim):
             M[H_OFFSETS[sp.H_GUN_PITCH] + v] = 0
@@ -1092,7 +1160,7 @@ def _write_masks(st, world, prm, a, M):
         M[H_OFFSETS[sp.H_LEAN] + sp.LEAN_RIGHT] = 0
     if reloading or airborne:
         M[H_OFFSETS[sp.H_SPECIAL] + sp.SPECIAL_ADS] = 0
-    if reloading or st[a, S_MAG] >= prm[P_MAG] or st[a, S_RESERVE] < 1:
+    if not _may_reload(st, a, prm):
         M[H_OFFSETS[sp.H_SPECIAL] + sp.SPECIAL_RELOAD] = 0
 
 
@@ -1125,6 +1193,22 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
 
 
 @njit(cache=True)
+def _aim_angle(st, a, b):
+    """Angle (radians) between a's barrel, as the heads set it (no recoil), and the centre of b's torso."""
+    parts = np.empty((3, 5))
+    body_parts(st, b, parts)
+    ox, oy, oz = eye_position(st, a)
+    tx, ty = parts[PART_TORSO, 0] - ox, parts[PART_TORSO, 1] - oy
+    tz = 0.5 * (parts[PART_TORSO, 2] + parts[PART_TORSO, 3]) - oz
+    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if norm < 1e-6:
+        return 0.0
+    yaw, pitch = st[a, S_YAW], st[a, S_PITCH]
+    c = (math.cos(pitch) * math.cos(yaw) * tx + math.cos(pitch) * math.sin(yaw) * ty + math.sin(pitch) * tz) / norm
+    return math.acos(min(max(c, -1.0), 1.0))
+
+
+@njit(cache=True)
 def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
     """Weighted reward terms of the step, terms[agent, term]."""
     terms[:] = 0.0
@@ -1141,6 +1225,13 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
         terms[a, R_NAV] = w[R_NAV] * (st[a, S_DIST_PREV] - dist)
         terms[a, R_HIT_DEALT] = w[R_HIT_DEALT] * st[a, S_HITS_STEP]
         terms[a, R_HIT_TAKEN] = w[R_HIT_TAKEN] * st[b, S_HITS_STEP]
+        terms[a, R_DMG_DEALT] = w[R_DMG_DEALT] * st[a, S_DMG_DEALT_STEP]
+        terms[a, R_DMG_TAKEN] = w[R_DMG_TAKEN] * st[a, S_DMG_TAKEN_STEP]
+        # aim: the decrease of the barrel-to-target angle (degrees) between two steps that both saw the target
+        angle = _aim_angle(st, a, b) if st[a, S_VISIBLE] > 0 else -1.0
+        if angle >= 0.0 and st[a, S_AIM_PREV] >= 0.0:
+            terms[a, R_AIM] = w[R_AIM] * math.degrees(st[a, S_AIM_PREV] - angle)
+        st[a, S_AIM_PREV] = angle
         terms[a, R_BLIND] = w[R_BLIND] * st[a, S_BLIND_SHOTS_STEP]
         terms[a, R_JITTER] = w[R_JITTER] if jitter[a] else 0.0
         terms[a, R_POSTURE_SPAM] = w[R_POSTURE_SPAM] * st[a, S_POSTURE_SPAM]
@@ -1169,7 +1260,10 @@ class ArenaCore:
         self.obstacle_height_2m, self.ground_2m = _pool_local_grids(arena_map.top, arena_map.ground, 4)
         self.regions = spawn_regions(arena_map.width, arena_map.height)
         self.params = self._params(config, arena_map)
-        self.reward_weights = np.array([getattr(config.rewards, n) for n in REWARD_TERMS], dtype=np.float64)
+        self.base_reward_weights = np.array([getattr(config.rewards, n) for n in REWARD_TERMS], dtype=np.float64)
+        self.reward_weights = self.base_reward_weights.copy()  # this match's (reset's penalty_scale)
+        self.spawn_distance = config.spawn_distance  # this match's (reset's spawn_distance)
+        self.intel_ping_s = config.intel_ping_s  # this match's (reset's intel_ping_s)
 
         n = NUM_AGENTS
         self.state = np.zeros((n, NUM_STATE))
@@ -1225,18 +1319,34 @@ class ArenaCore:
         p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
         p[P_TRUE_TARGET] = float(ns.navmesh_true_target)
         p[P_ENGAGE_ANGLE] = math.radians(ns.engage_angle_deg)
+        p[P_RELOAD_BELOW] = rf.reload_below_fraction
+        p[P_STEP_WALK], p[P_STEP_RUN], p[P_STEP_SPRINT] = cb.footsteps_walk_m, cb.footsteps_run_m, cb.footsteps_sprint_m
+        p[P_STEP_CROUCH_F], p[P_STEP_PRONE_F] = cb.footsteps_crouch_factor, cb.footsteps_prone_factor
         return p
 
     # -- episode ---------------------------------------------------------------
 
     def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None,
-              nsrl=(True, True)) -> None:
+              nsrl=(True, True), spawn_distance=None, intel_ping_s: float | None = None,
+              penalty_scale: float = 1.0) -> None:
         """Spawn both agents in one region, out of each other's sight; or, for a
         scenario, at ``spawn = ((x0, y0), (x1, y1))`` (or with a third value, yaw) as given.
-        ``nsrl[a]``: the config's NSRL rules (navmesh paths, rule-based shooting) apply to agent a."""
+        ``nsrl[a]``: the config's NSRL rules (navmesh paths, rule-based shooting) apply to agent a.
+        For this match only (a curriculum's stage): ``spawn_distance`` (min, max) metres instead of the
+        config's, ``intel_ping_s`` instead of ``config.intel_ping_s``, and ``penalty_scale`` times the
+        weights of the human-like penalties (``HUMAN_LIKE_TERMS``)."""
+        if spawn is not None:
+            for point in spawn:
+                if _blocked_at(self.map.blocked, self.cell_size, point[0], point[1]):
+                    raise ValueError(f"reset: spawn point ({point[0]:g}, {point[1]:g}) is inside an obstacle or off "
+                                     f"the walkable map")
         self.rng = rng
         if region is None:
             region = int(rng.integers(len(self.regions)))
+        self.spawn_distance = tuple(spawn_distance) if spawn_distance is not None else self.config.spawn_distance
+        self.intel_ping_s = self.config.intel_ping_s if intel_ping_s is None else float(intel_ping_s)
+        self.reward_weights = self.base_reward_weights.copy()
+        self.reward_weights[list(HUMAN_LIKE_TERMS)] *= penalty_scale
         st = self.state
         st[:] = 0.0
         self.world[:] = 0.0
@@ -1250,6 +1360,7 @@ class ArenaCore:
             st[a, S_RESERVE] = self.config.rifle.reserve
             st[a, S_ALIVE] = 1.0
             st[a, S_NSRL] = float(bool(nsrl[a]))
+            st[a, S_AIM_PREV] = -1.0
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER
@@ -1257,10 +1368,6 @@ class ArenaCore:
         if spawn is None:
             (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
         else:
-            for point in spawn:
-                if _blocked_at(self.map.blocked, self.cell_size, point[0], point[1]):
-                    raise ValueError(f"reset: spawn point ({point[0]:g}, {point[1]:g}) is inside an obstacle or off "
-                                     f"the walkable map")
             (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
             if len(spawn[0]) == 3:
                 yaws = np.array([spawn[0][2], spawn[1][2]])
@@ -1282,7 +1389,7 @@ class ArenaCore:
             x0r, y0r, x1r, y1r = 0.0, 0.0, self.map.width, self.map.height
         else:
             x0r, y0r, x1r, y1r = self.regions[region]
-        lo, hi = self.config.spawn_distance
+        lo, hi = self.spawn_distance
         m, cs = self.map, self.cell_size
         for _ in range(4000):
             xa, ya = rng.uniform(x0r, x1r), rng.uniform(y0r, y1r)
@@ -1329,6 +1436,7 @@ class ArenaCore:
         st[a, S_VX] = st[a, S_VY] = st[a, S_VZ] = 0.0
         st[a, S_AIRBORNE] = 0.0
         st[a, S_NAV_RUNNING] = st[a, S_NAV_I] = st[a, S_NAV_N] = 0.0
+        st[:, S_AIM_PREV] = -1.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
@@ -1341,6 +1449,8 @@ class ArenaCore:
             self._navmesh_decisions(actions)
         died = step_kernel(st, self.world, actions, self.params, m.top, m.ground, m.blocked, cs, rand,
                            self.shots, self.n_shots, self.jitter, self.nav_path)
+        if self.intel_ping_s > 0:
+            self._intel_ping()
         self.prev_action[:] = actions
         perceive_kernel(st, self.world, self.params, m.top, cs, self.track)
         self._observe()
@@ -1379,6 +1489,18 @@ class ArenaCore:
             self.nav_path[a, :n] = path[:n]
             st[a, S_NAV_N], st[a, S_NAV_I] = n, 1
             st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
+
+    def _intel_ping(self) -> None:
+        """Every ``intel_ping_s`` seconds each side learns where the other stands, as if it had heard it
+        there: a curriculum's help to find a silent opponent, annealed to never."""
+        t, period = self.world[W_TIME], self.intel_ping_s
+        if math.floor(t / period + 1e-9) == math.floor((t - self.config.dt) / period + 1e-9):
+            return
+        st = self.state
+        for a in range(NUM_AGENTS):
+            b = 1 - a
+            st[a, S_HEARD_X], st[a, S_HEARD_Y], st[a, S_HEARD_Z] = st[b, S_X], st[b, S_Y], st[b, S_Z]
+            st[a, S_HEARD_T] = t
 
     def _navmesh_goal(self, a: int, request: int):
         st = self.state

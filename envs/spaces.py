@@ -43,9 +43,11 @@ class Head:
 # counter-clockwise seen from above). Fine steps near 0 for aiming, coarse
 # ones for turning round.
 GUN_YAW_DELTAS_DEG = (-45.0, -20.0, -10.0, -5.0, -2.0, -0.5, 0.0, 0.5, 2.0, 5.0, 10.0, 20.0, 45.0)
-# Barrel pitch change per decision step, degrees (positive looks up). More
-# range downwards because recoil kicks the barrel up.
-GUN_PITCH_DELTAS_DEG = (-6.0, -3.0, -1.0, -0.25, 0.0, 0.25, 1.0, 3.0)
+# Barrel pitch change per decision step, degrees (positive looks up): centred
+# on zero, so that a policy choosing at random keeps its barrel near the
+# horizon instead of drifting down (recoil decays by itself). The head's last
+# value, PITCH_LEVEL, levels the barrel (pitch 0) in one step.
+GUN_PITCH_DELTAS_DEG = (-3.0, -1.0, -0.25, 0.0, 0.25, 1.0, 3.0)
 # Motion directions relative to the view direction, degrees (0 = forward,
 # 90 = left); value 16 is "no motion".
 MOTION_ANGLES_DEG = tuple(22.5 * i for i in range(16))
@@ -59,8 +61,8 @@ HEADS: tuple[Head, ...] = (
     ),
     Head(
         "gun_pitch",
-        tuple(f"pitch_{d:+g}" for d in GUN_PITCH_DELTAS_DEG),
-        "barrel pitch change, GUN_PITCH_DELTAS_DEG, clipped to the pitch limit",
+        tuple(f"pitch_{d:+g}" for d in GUN_PITCH_DELTAS_DEG) + ("level",),
+        "barrel pitch change, GUN_PITCH_DELTAS_DEG, clipped to the pitch limit; level: back to pitch 0",
     ),
     Head(
         "move_type",
@@ -83,7 +85,9 @@ HEADS: tuple[Head, ...] = (
     ),
     Head("posture", ("stand", "crouch", "prone", "jump"), "body posture; jump is a hop from standing"),
     Head("lean", ("none", "left", "right"), "lean the upper body sideways round a corner"),
-    Head("special", ("none", "ads", "reload"), "aim down sights this step, or start a reload"),
+    Head("special", ("none", "ads", "reload"),
+         "aim down sights this step, or start a reload (legal once the magazine is down to "
+         "rifle.reload_below_fraction; an empty magazine reloads by itself)"),
 )
 
 HEAD_NAMES: tuple[str, ...] = tuple(h.name for h in HEADS)
@@ -109,6 +113,7 @@ MOTION_NONE = 16
 POSTURE_STAND, POSTURE_CROUCH, POSTURE_PRONE, POSTURE_JUMP = range(4)
 LEAN_NONE, LEAN_LEFT, LEAN_RIGHT = range(3)
 SPECIAL_NONE, SPECIAL_ADS, SPECIAL_RELOAD = range(3)
+PITCH_LEVEL = len(GUN_PITCH_DELTAS_DEG)  # the gun_pitch value that levels the barrel
 # A "do nothing" action: hold fire, keep the barrel, stand still.
 NOOP_ACTION = np.array(
     [0, GUN_YAW_DELTAS_DEG.index(0.0), GUN_PITCH_DELTAS_DEG.index(0.0), MOVE_STILL, PATH_ATOMIC, MOTION_NONE,
@@ -231,9 +236,9 @@ OPPONENT = SlotTable("opponent", 99, [
     Slot("last_seen_distance", 1, "distance to the last seen position / 300 m"),
     Slot("last_seen_bearing", 2, "sin, cos of the last seen position's direction (local)"),
     Slot("heard_now", 1, "gunfire heard this step"),
-    Slot("heard_local", 3, "last heard gunfire position forward, left, up / 100 m"),
+    Slot("heard_local", 3, "last heard position (gunfire, footsteps or an intel ping) forward, left, up / 100 m"),
     Slot("heard_world", 2, "last heard position x, y scaled over the map"),
-    Slot("heard_age", 1, "seconds since gunfire was last heard / 30 (1 if never)"),
+    Slot("heard_age", 1, "seconds since the opponent was last heard / 30 (1 if never)"),
     Slot("heard_distance", 1, "distance to the last heard position / 300 m"),
     Slot("heard_bearing", 2, "sin, cos of the last heard position's direction (local)"),
     Slot("incoming_bearing", 2, "sin, cos of the direction the last enemy bullet came from (local)"),

@@ -152,15 +152,15 @@ def test_spread_grows_with_movement_and_shrinks_with_crouch_and_ads():
     assert spread(special=sp.SPECIAL_ADS) < still
 
 
-def test_magazine_empties_then_reload_refills_it_after_the_reload_time():
+def test_an_empty_magazine_reloads_by_itself_and_refills_after_the_reload_time():
     env = scenario(flat_map(), rifle={"magazine": 5, "reserve": 20})
     env.core.place(0, 40.0, 40.0)
     env.core.place(1, 10.0, 10.0)
-    for _ in range(8):
+    for _ in range(5):
         obs, *_ = step(env, act(fire=1))
     fire_mask = obs["player_0"]["head_masks"][sp.HEAD_OFFSETS[sp.H_FIRE] + 1]
     assert env.core.state[0, sim.S_MAG] == 0 and fire_mask == 0
-    step(env, act(special=sp.SPECIAL_RELOAD))
+    assert env.core.state[0, sim.S_RELOAD_LEFT] > 0  # nobody asked: the empty rifle reloads
     steps_needed = math.ceil(env.config.rifle.reload_seconds * env.config.decision_hz)
     for _ in range(steps_needed - 2):
         step(env)
@@ -168,6 +168,29 @@ def test_magazine_empties_then_reload_refills_it_after_the_reload_time():
     for _ in range(3):
         step(env)
     assert env.core.state[0, sim.S_MAG] == 5 and env.core.state[0, sim.S_RESERVE] == 15
+
+
+def test_reload_is_legal_only_once_the_magazine_is_down_to_its_fraction():
+    env = scenario(flat_map(), rifle={"magazine": 20, "reserve": 40, "reload_below_fraction": 0.25})
+    env.core.place(0, 40.0, 40.0)
+    env.core.place(1, 10.0, 10.0)
+    reload_legal = []
+    for _ in range(16):
+        obs, *_ = step(env, act(fire=1))
+        reload_legal.append(bool(obs["player_0"]["head_masks"][sp.HEAD_OFFSETS[sp.H_SPECIAL] + sp.SPECIAL_RELOAD]))
+    mags = 20 - np.arange(1, 17)
+    assert reload_legal == (mags <= 5).tolist()
+    step(env, act(special=sp.SPECIAL_RELOAD))
+    assert env.core.state[0, sim.S_RELOAD_LEFT] > 0
+
+
+def test_a_masked_reload_sent_anyway_does_nothing():
+    env = scenario(flat_map())
+    env.core.place(0, 40.0, 40.0)
+    env.core.place(1, 10.0, 10.0)
+    step(env, act(fire=1))
+    step(env, act(special=sp.SPECIAL_RELOAD))
+    assert env.core.state[0, sim.S_RELOAD_LEFT] == 0 and env.core.state[0, sim.S_MAG] == 29
 
 
 def test_jump_leaves_the_ground_holds_the_posture_mask_and_lands():

@@ -18,7 +18,7 @@ peek: true
 engage_range_m: 50.0
 cover_health: 0.5
 cover_hold_s: 3.0
-reload_below: 0.5
+reload_below: 0.25   # the arena allows a reload from a quarter of the magazine down
 chase_s: 12.0
 search_s: 30.0
 search_radius_m: 20.0

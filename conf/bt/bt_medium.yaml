@@ -17,7 +17,7 @@ peek: false
 engage_range_m: 40.0
 cover_health: 0.4
 cover_hold_s: 3.0
-reload_below: 0.3
+reload_below: 0.25
 chase_s: 10.0
 search_s: 25.0
 search_radius_m: 15.0

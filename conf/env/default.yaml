@@ -15,6 +15,7 @@ depth_vfov_deg: 45.0
 view_range: 300.0
 depth_range: 100.0
 lidar_range: 40.0
+intel_ping_s: 0.0         # every this many seconds each side learns where the other is (0: never)
 render_mode: null
 rewards:
   win: 20.0
@@ -23,6 +24,9 @@ rewards:
   navigation: 0.05
   hit_dealt: 1.0
   hit_taken: -1.0
+  damage_dealt: 0.05        # per point of health
+  damage_taken: -0.05
+  aim: 0.02                 # per degree the barrel turned toward a visible target
   blind_fire: -0.05
   jitter: -0.02
   posture_spam: -0.05

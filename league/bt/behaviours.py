@@ -185,13 +185,14 @@ class CoverFound(Leaf):
 
 
 class NeedsReload(Leaf):
-    """Reloading, empty, or low on rounds with no enemy in sight (and rounds in reserve)."""
+    """Reloading, empty, or low on rounds with no enemy in sight (and a reload legal: the arena allows one
+    only once the magazine is down to rifle.reload_below_fraction)."""
 
     def update(self) -> Status:
         p = self.ctx.percept
         if p.reloading:
             return Status.SUCCESS
-        if p.reserve <= 0.0 or p.magazine >= 1.0:
+        if not p.masks[sp.HEAD_OFFSETS[sp.H_SPECIAL] + sp.SPECIAL_RELOAD]:
             return Status.FAILURE
         return _status(p.magazine <= 0.0 or (not p.visible and p.magazine < self.ctx.level.reload_below))
 
