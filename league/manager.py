@@ -1,19 +1,22 @@
 """The league in the learner process: the pool, the match history, the curriculum and what tensorboard shows.
 
 :func:`open_league` opens ``RUN_DIR/league.db`` (kept on resume), registers
-the learner and the BT levels, and publishes the league's first version for
-the collector workers (``league.train.opponents.LeagueSource`` reads only
-published versions). :class:`LeagueManager` gives ``train()`` its hooks:
+the learner, the BT levels and the curriculum stages' opponents, and
+publishes the league's first version for the collector workers
+(``league.train.opponents.LeagueSource`` reads only published versions).
+:class:`LeagueManager` gives ``train()`` its hooks:
 
 ``on_update(networks, counters)``
     a snapshot every few updates (saved, then registered; never taken twice,
     so an update replayed after a resume keeps the snapshot it took before
     the kill); in a curriculum, every ``league.eval_every`` updates (more
     often in a run too short for ``league.min_evaluations``) an evaluation
-    round against the current BT level, recorded with purpose
-    ``eval``, which moves the level up once its win rate reaches
-    ``league.curriculum_threshold`` (``matchmaking.next_curriculum_level``).
-    The level lives in the store (state ``curriculum_level``), so it
+    round of the current stage (its opponent and conditions), recorded with
+    purpose ``eval``, which moves the stage up once its win rate reaches
+    ``league.curriculum_threshold`` and down (never below the highest
+    ``floor`` stage reached) when it is below
+    ``league.curriculum_demote_below`` (``matchmaking.next_curriculum_stage``).
+    The stage's index lives in the store (state ``curriculum_stage``), so it
     survives a resume.
 ``on_matches(matches)``
     every finished training match into the store, mirror matches included
@@ -36,16 +39,18 @@ import torch
 from torch import nn
 
 from league.elo import BT_ANCHORS
-from league.matchmaking import NUM_REGIONS, next_curriculum_level
+from league.matchmaking import NUM_REGIONS, curriculum_floor, next_curriculum_stage
 from league.report import DB_NAME
 from league.store import LeagueStore
-from league.train.opponents import LEARNER_NAME, OPPONENT_KINDS
+from league.train.opponents import (LEARNER_NAME, OPPONENT_KINDS, RANDOM_OPPONENT, STAGE_KEY, StageSource,
+                                    stage_overrides, stage_player)
 
 if TYPE_CHECKING:
+    from league.train.config import CurriculumStage
     from league.train.metrics import MatchRecord
 
 log = logging.getLogger("league.manager")
-LEVEL_KEY = "curriculum_level"  # store state: the curriculum's current BT level
+OLD_LEVEL_KEY = "curriculum_level"  # an older store's state: the fixed-BT curriculum's level name
 SCORES = {1: 1.0, 0: 0.5, -1: 0.0}  # the learner's outcome -> its score in the store
 MIX_WINDOW = 200  # recent training matches behind the opponent-mix scalars
 REGION_WINDOW = 100  # recent matches per spawn region behind its win rate
@@ -64,13 +69,15 @@ class EvalMatch:
     outcome: int  # 1 won, 0 draw, -1 lost
 
 
-# (the learner's networks, BT level, matches, seed) -> that many evaluation matches
-Evaluator = Callable[[nn.Module, str, int, int], list[EvalMatch]]
+# (the learner's networks, curriculum stage (league.train.config.CurriculumStage), matches, seed)
+# -> that many evaluation matches of the stage
+Evaluator = Callable[[nn.Module, "CurriculumStage", int, int], list[EvalMatch]]
 
 
 def open_league(config, run_dir: Path) -> LeagueStore:
-    """The run's store with the learner and the BT levels registered, the curriculum's level set
-    (on a fresh run: its first), and a version published; points ``config.league.store`` at it."""
+    """The run's store with the learner, the BT levels and the curriculum stages' opponents registered, the
+    curriculum's stage set (on a fresh run: its first), and a version published; points ``config.league.store``
+    at it. A stage that overrides a level's knobs plays as a player of its own (``stage_player``)."""
     path = run_dir / DB_NAME
     config.league.store = str(path.resolve())
     store = LeagueStore(path)
@@ -78,21 +85,42 @@ def open_league(config, run_dir: Path) -> LeagueStore:
         store.add_player(LEARNER_NAME, "learner", meta={"experiment": config.experiment})
     for name, rating in BT_ANCHORS.items():
         store.add_player(name, "bt", anchored_rating=rating)  # identical BT levels: no-op on resume
-    levels = config.league.curriculum
-    if levels:
-        level = store.get_state(LEVEL_KEY)
-        if level is None:
-            store.set_state(LEVEL_KEY, levels[0])
-        elif level not in levels:
-            raise ValueError(f"{path}: curriculum level {level!r} is not in league.curriculum={levels}")
+    stages = config.league.curriculum
+    for stage in stages:
+        name, kind = stage_player(stage)
+        if store.player(name) is None:  # an anchored level, or registered before: kept as it is
+            meta = {} if stage.opponent == RANDOM_OPPONENT else {"level": stage.opponent, **stage_overrides(stage)}
+            store.add_player(name, kind, meta=meta)
+    if stages:
+        store.set_state(STAGE_KEY, _stored_stage(store, stages, path))
     last = store.published()
-    store.publish(last.update if last else 0, **_facts(store, levels))
+    store.publish(last.update if last else 0, **_facts(store, stages))
     return store
 
 
-def _facts(store: LeagueStore, levels) -> dict:
-    """What the workers need besides players and matches: the curriculum's level."""
-    return {LEVEL_KEY: store.get_state(LEVEL_KEY)} if levels else {}
+def _stored_stage(store: LeagueStore, stages, path: Path) -> int:
+    """The curriculum's stage in the store: 0 on a fresh run; an older store's level name
+    (``curriculum_level``) is the first stage playing that level."""
+    stage = store.get_state(STAGE_KEY)
+    if stage is None:
+        level = store.get_state(OLD_LEVEL_KEY)
+        if level is None:
+            return 0
+        names = [stage_player(s)[0] for s in stages]
+        if level not in names:
+            raise ValueError(f"{path}: the store's curriculum level {level!r} (state {OLD_LEVEL_KEY}, an older "
+                             f"store's) is the opponent of no stage of league.curriculum: {names}")
+        log.info("curriculum: the store's level %s is stage %d", level, names.index(level))
+        return names.index(level)
+    if isinstance(stage, bool) or not isinstance(stage, int) or not 0 <= stage < len(stages):
+        raise ValueError(f"{path}: curriculum stage {stage!r} (state {STAGE_KEY}) is not one of the "
+                         f"{len(stages)} stages of league.curriculum")
+    return stage
+
+
+def _facts(store: LeagueStore, stages) -> dict:
+    """What the workers need besides players and matches: the index of the curriculum's stage."""
+    return {STAGE_KEY: store.get_state(STAGE_KEY)} if stages else {}
 
 
 class LeagueManager:
@@ -107,7 +135,8 @@ class LeagueManager:
         updates = config.collector.total_frames // config.frames_per_batch
         self.snapshot_every = max(1, min(g.snapshot_every, updates // max(g.min_snapshots, 1)))
         self.eval_every = max(1, min(g.eval_every, updates // max(g.min_evaluations, 1)))
-        self.levels = list(g.curriculum)
+        self.stages = list(g.curriculum)
+        self.stage_names = [stage_player(s)[0] for s in self.stages]  # each stage's opponent in the store
         self.evaluator = evaluator if evaluator is not None else PolicyEvaluation(config)
         self.frames = self.updates = 0
         self._names: dict[int, str] = {}  # player id -> name (ids never change)
@@ -120,9 +149,14 @@ class LeagueManager:
             self._remember("mirror" if not m.rated else kinds[m.player_b], m.player_b, m.region, m.score_a == 1.0)
 
     @property
+    def stage(self) -> int | None:
+        """The index of the curriculum's current stage (None without a curriculum)."""
+        return self.store.get_state(STAGE_KEY) if self.stages else None
+
+    @property
     def level(self) -> str | None:
-        """The curriculum's current BT level (None without a curriculum)."""
-        return self.store.get_state(LEVEL_KEY) if self.levels else None
+        """The current stage's opponent, as named in the store (None without a curriculum)."""
+        return self.stage_names[self.stage] if self.stages else None
 
     # -- hooks ---------------------------------------------------------------------
 
@@ -130,7 +164,7 @@ class LeagueManager:
         self.frames, self.updates = counters.frames, counters.updates
         if counters.updates % self.snapshot_every == 0:
             self._snapshot(networks, counters)
-        if self.levels and counters.updates % self.eval_every == 0:
+        if self.stages and counters.updates % self.eval_every == 0:
             self._evaluate(networks, counters)
 
     def on_matches(self, matches: list[MatchRecord]) -> dict[str, float]:
@@ -141,7 +175,7 @@ class LeagueManager:
                                     purpose="train")
             self._remember(OPPONENT_KINDS[m.opponent_kind], opponent, m.region, m.outcome == 1)
         # the train() loop asks the (synchronous) workers for the next batch only after this returns
-        self.store.publish(self.updates, **_facts(self.store, self.levels))
+        self.store.publish(self.updates, **_facts(self.store, self.stages))
         scalars, self._pending = {**self._pending, **self.scalars()}, {}
         return scalars
 
@@ -169,75 +203,90 @@ class LeagueManager:
         log.info("snapshot %s at %d frames", name, counters.frames)
 
     def _evaluate(self, networks: nn.Module, counters) -> None:
-        g, level = self.config.league, self.level
-        results = self.evaluator(networks, level, g.eval_matches, self.config.seed + EVAL_SEED * counters.updates)
+        g, stage = self.config.league, self.stage
+        name = self.stage_names[stage]
+        results = self.evaluator(networks, self.stages[stage], g.eval_matches,
+                                 self.config.seed + EVAL_SEED * counters.updates)
         for r in results:
-            self.store.record_match(LEARNER_NAME, level, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
+            self.store.record_match(LEARNER_NAME, name, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
                                     length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval")
         rate = sum(r.outcome == 1 for r in results) / max(len(results), 1)
-        new = next_curriculum_level(self.levels, level, rate, len(results), g.curriculum_threshold, g.eval_matches)
-        log.info("evaluation at update %d: %.0f%% won of %d against %s%s", counters.updates, 100 * rate,
-                 len(results), level, f"; moving up to {new}" if new != level else "")
-        if new != level:
-            self.store.set_state(LEVEL_KEY, new)
+        floor = curriculum_floor([s.floor for s in self.stages], stage)
+        new = next_curriculum_stage(stage, len(self.stages), rate, len(results), g.curriculum_threshold,
+                                    g.eval_matches, g.curriculum_demote_below, floor)
+        log.info("evaluation at update %d: %.0f%% won of %d at curriculum stage %d (%s)", counters.updates,
+                 100 * rate, len(results), stage, name)
+        if new != stage:
+            log.info("curriculum: %s from stage %d (%s) to stage %d (%s) at update %d",
+                     "promoted" if new > stage else "demoted", stage, name, new, self.stage_names[new],
+                     counters.updates)
+            self.store.set_state(STAGE_KEY, new)
         self._pending["curriculum/eval_win_rate"] = rate
 
     def scalars(self) -> dict[str, float]:
         """Tensorboard: ``league/elo_learner`` (online), ``mix/kind_<kind>`` and ``mix/<opponent>`` (share of
         the recent training matches; a snapshot's share from its first match on, 0 once it is out of the
-        window), ``region/win_rate_<r>`` (recent non-mirror matches) and ``curriculum/level`` (index)."""
+        window), ``region/win_rate_<r>`` (recent non-mirror matches) and ``curriculum/stage`` (index)."""
         out = {"league/elo_learner": self.store.player(LEARNER_NAME).rating}
         if self.recent:
             n = len(self.recent)
             kinds = collections.Counter(kind for kind, _ in self.recent)
             names = collections.Counter(name for _, name in self.recent)
-            out |= {f"mix/kind_{kind}": kinds[kind] / n for kind in LEAGUE_KINDS}
-            out |= {f"mix/{bt}": names[bt] / n for bt in BT_ANCHORS}
+            shown = LEAGUE_KINDS + (("random",) if RANDOM_OPPONENT in self.stage_names else ())
+            out |= {f"mix/kind_{kind}": kinds[kind] / n for kind in shown}
+            out |= {f"mix/{bt}": names[bt] / n for bt in dict.fromkeys([*BT_ANCHORS, *self.stage_names])}
             played = {name for kind, name in self.recent if kind == "snapshot"}
             out |= {f"mix/{name}": names[name] / n for name in sorted(played | self._shown)}
             self._shown = played
         out |= {f"region/win_rate_{r}": float(np.mean(w)) for r, w in enumerate(self.by_region) if w}
-        if self.levels:
-            out["curriculum/level"] = float(self.levels.index(self.level))
+        if self.stages:
+            out["curriculum/stage"] = float(self.stage)
         return out
 
 
 class PolicyEvaluation:
-    """The default evaluator: the learner's current weights (copied) against a BT level,
+    """The default evaluator: the learner's current weights (copied) in a curriculum stage's matches,
     ``collector.lanes`` matches side by side on the run's arena."""
 
     def __init__(self, config):
         self.config = config
         self.policy = None  # built at the first round
 
-    def __call__(self, networks: nn.Module, level: str, matches: int, seed: int) -> list[EvalMatch]:
+    def __call__(self, networks: nn.Module, stage, matches: int, seed: int) -> list[EvalMatch]:
         from models.policy import build_policy
 
         if self.policy is None:
             self.policy = build_policy(self.config.model)
         self.policy.networks.load_state_dict(networks.state_dict())
-        return evaluation_matches(self.policy, self.config.env, level, matches, self.config.collector.lanes, seed)
+        return evaluation_matches(self.policy, self.config.env, stage, matches, self.config.collector.lanes, seed,
+                                  opponent_nsrl=self.config.league.opponent_nsrl)
 
 
 @torch.no_grad()
-def evaluation_matches(policy, arena, level: str, matches: int, lanes: int, seed: int) -> list[EvalMatch]:
-    """``matches`` matches of ``policy`` (seat 0, spawn slots in turn, regions drawn uniformly) against a BT
-    level, each lane playing an assigned share (so quick matches are not favoured), actions sampled as in
-    training; the torch RNG of the caller is left as it was. Like ``league.train.evaluate.evaluate``, with
-    each match's facts for the store."""
+def evaluation_matches(policy, arena, stage, matches: int, lanes: int, seed: int,
+                       opponent_nsrl: bool = True) -> list[EvalMatch]:
+    """``matches`` matches of ``policy`` (seat 0, spawn slots in turn, regions drawn uniformly) in a curriculum
+    stage's conditions against its opponent (a ``CurriculumStage``, or a BT level's name: that level in the
+    arena's conditions), each lane playing an assigned share (so quick matches are not favoured), actions
+    sampled as in training; the torch RNG of the caller is left as it was. Like
+    ``league.train.evaluate.evaluate``, with each match's facts for the store."""
+    from torchrl.envs import Compose, InitTracker, TransformedEnv
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from league.train.collection import make_match_env
-    from league.train.config import LeagueConfig, OpponentEntry
+    from league.train.config import CurriculumStage
+    from league.train.match_env import MatchEnv
 
-    league = LeagueConfig(opponents=[OpponentEntry(kind="bt", name=level)], regions=list(range(NUM_REGIONS)))
+    if isinstance(stage, str):
+        stage = CurriculumStage(opponent=stage)
     lanes = min(lanes, matches)
     quota = np.full(lanes, matches // lanes) + (np.arange(lanes) < matches % lanes)
     played = np.zeros(lanes, dtype=np.int64)
     out: list[EvalMatch] = []
     with torch.random.fork_rng(), set_exploration_type(ExplorationType.RANDOM):
         torch.manual_seed(seed)
-        env = make_match_env(arena, lanes, league, policy.config, seed=seed)  # builds a network: inside the fork
+        env = TransformedEnv(MatchEnv(arena, lanes, StageSource(stage, arena.decision_hz), seed=seed,
+                                      opponent_nsrl=opponent_nsrl),
+                             Compose(InitTracker(), policy.make_tensordict_primer()))
         td = env.reset()
         while (played < quota).any():
             td = policy.actor(td)

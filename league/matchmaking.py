@@ -106,13 +106,33 @@ def region_probabilities(win_rate_by_region: Sequence[float], mode: str = "hard"
     return w / w.sum()
 
 
+def curriculum_floor(floors: Sequence[bool], current: int) -> int:
+    """The lowest stage the curriculum may go back to from stage ``current``: the highest stage at or
+    below it marked ``floor`` (stage 0 when none is). The curriculum never goes below the highest floor it
+    has reached, so that floor is the highest one at or below where it is."""
+    return max([i for i in range(min(current, len(floors) - 1) + 1) if floors[i]], default=0)
+
+
+def next_curriculum_stage(current: int, stages: int, eval_win_rate: float, eval_games: int, threshold: float,
+                          min_games: int, demote_below: float = 0.0, floor: int = 0) -> int:
+    """The curriculum stage to train at next, from the win rate of an evaluation round (never training
+    episodes) of at least ``min_games`` matches: one stage up once it reaches ``threshold``, one down when it
+    is below ``demote_below`` (0: never), never past the last stage or below ``floor``."""
+    if not 0 <= current < stages:
+        raise ValueError(f"curriculum stage {current} is not one of the {stages} stages")
+    if eval_games < min_games:
+        return current
+    if eval_win_rate >= threshold and current + 1 < stages:
+        return current + 1
+    if eval_win_rate < demote_below and current - 1 >= max(floor, 0):
+        return current - 1
+    return current
+
+
 def next_curriculum_level(levels: Sequence[str], current: str, eval_win_rate: float, eval_games: int,
                           threshold: float, min_games: int) -> str:
-    """The BT level to train against next: one up once the win rate on
-    evaluation matches (never training episodes) passes the threshold."""
+    """``next_curriculum_stage`` over a list of level names, moving up only."""
     if current not in levels:
         raise ValueError(f"curriculum level {current!r} is not one of {list(levels)}")
     i = list(levels).index(current)
-    if eval_games >= min_games and eval_win_rate >= threshold and i + 1 < len(levels):
-        return levels[i + 1]
-    return current
+    return levels[next_curriculum_stage(i, len(levels), eval_win_rate, eval_games, threshold, min_games)]

@@ -1,5 +1,6 @@
 """The league in the learner process (league.manager): every match recorded, the league published,
-tensorboard scalars, snapshots, and the fixed-BT curriculum moving up only past its evaluation threshold."""
+tensorboard scalars, snapshots, and the fixed-BT curriculum moving up only past its evaluation threshold
+(tests/test_curriculum.py: stages with conditions, demotion and floors)."""
 
 from __future__ import annotations
 
@@ -9,13 +10,13 @@ import pytest
 import torch
 
 from league.manager import EvalMatch, LeagueManager, open_league
-from league.train.config import CollectorConfig, LeagueConfig, TrainConfig
+from league.train.config import CollectorConfig, CurriculumStage, LeagueConfig, TrainConfig
 from league.train.metrics import MatchRecord
 from league.train.opponents import BT, MIRROR, SNAPSHOT
 from models.config import load_model_config
 from models.policy import build_policy
 
-LEVELS = ["bt_easy", "bt_medium", "bt_hard"]
+LEVELS = [CurriculumStage(opponent=level) for level in ("bt_easy", "bt_medium", "bt_hard")]
 
 
 def config(**league) -> TrainConfig:
@@ -34,14 +35,15 @@ def counters(updates: int) -> SimpleNamespace:
 
 
 class FakeEvaluator:
-    """Wins ``rates[i]`` of the i-th round's matches; remembers the levels it was asked to play."""
+    """Wins ``rates[i]`` of the i-th round's matches; remembers the stages' opponents it was asked to play."""
 
     def __init__(self, rates):
-        self.rates, self.asked = list(rates), []
+        self.rates, self.asked, self.stages = list(rates), [], []
 
-    def __call__(self, networks, level, matches, seed):
+    def __call__(self, networks, stage, matches, seed):
         wins = round(self.rates[len(self.asked)] * matches)
-        self.asked.append(level)
+        self.asked.append(stage.opponent)
+        self.stages.append(stage)
         return [EvalMatch(region=i % 8, learner_slot=i % 2, seed=seed + i, steps=20, outcome=1 if i < wins else -1)
                 for i in range(matches)]
 
@@ -70,7 +72,7 @@ def test_every_match_is_recorded_mirror_included_and_tensorboard_gets_elo_mix_an
     assert scalars["mix/bt_easy"] == 0.5 and scalars["mix/bt_hard"] == 0.0 and scalars["mix/snap-2"] == 0.25
     assert {k: v for k, v in scalars.items() if k.startswith("region/")} == {
         "region/win_rate_3": 0.5, "region/win_rate_5": 0.0}  # a mirror match says nothing about region 1
-    assert "curriculum/level" not in scalars
+    assert "curriculum/stage" not in scalars
     # a resumed run's manager starts from the same windows
     again = LeagueManager(cfg, tmp_path, store).scalars()
     assert {k: v for k, v in again.items() if k != "league/elo_learner"} == {
@@ -94,39 +96,54 @@ def test_a_snapshot_is_taken_once_and_an_update_replayed_after_a_resume_keeps_it
 def test_the_curriculum_moves_up_only_after_an_evaluation_round_passes_the_threshold(tmp_path, networks):
     cfg = config(curriculum=LEVELS, curriculum_threshold=0.75, eval_matches=8, latest_self=0.0, snapshots=0.0, bt=1.0)
     store = open_league(cfg, tmp_path)
-    assert store.published().facts == {"curriculum_level": "bt_easy"}
+    assert store.published().facts == {"curriculum_stage": 0}
     evaluator = FakeEvaluator([0.5, 0.625, 0.75, 1.0, 0.0])
     manager = LeagueManager(cfg, tmp_path, store, evaluator)
     levels, rates = [], {}
     for update in range(1, 7):
         manager.on_update(networks, counters(update))  # a round at updates 2, 4, 6
         scalars = manager.on_matches([])
-        levels.append(scalars["curriculum/level"])
+        levels.append(scalars["curriculum/stage"])
         if "curriculum/eval_win_rate" in scalars:
             rates[update] = scalars["curriculum/eval_win_rate"]
-        assert store.published().facts == {"curriculum_level": manager.level}
+        assert store.published().facts == {"curriculum_stage": manager.stage}
     assert rates == {2: 0.5, 4: 0.625, 6: 0.75}
     assert levels == [0, 0, 0, 0, 0, 1]
     assert evaluator.asked == ["bt_easy", "bt_easy", "bt_easy"]
     evals = store.matches(purpose="eval")
     assert len(evals) == 24 and {m.player_b for m in evals} == {"bt_easy"}
     assert {m.frames for m in evals} == {512, 1024, 1536}
-    # the level is league state: a resumed run goes on at bt_medium
+    # the stage is league state: a resumed run goes on at bt_medium
     store.close()
     store = open_league(cfg, tmp_path)
     resumed = LeagueManager(cfg, tmp_path, store, evaluator)
-    assert resumed.level == "bt_medium" and store.published().facts == {"curriculum_level": "bt_medium"}
+    assert resumed.level == "bt_medium" and store.published().facts == {"curriculum_stage": 1}
     resumed.on_update(networks, counters(8))  # 1.0: up to bt_hard
     resumed.on_update(networks, counters(10))  # 0.0 at the top: stays
     assert evaluator.asked[3:] == ["bt_medium", "bt_hard"] and resumed.level == "bt_hard"
 
 
-def test_a_curriculum_level_outside_the_configured_ones_is_refused(tmp_path):
+def test_a_curriculum_stage_outside_the_configured_ones_is_refused(tmp_path):
     store = open_league(config(curriculum=LEVELS, bt=1.0), tmp_path)
-    store.set_state("curriculum_level", "bt_static")
+    store.set_state("curriculum_stage", 3)
     store.close()
-    with pytest.raises(ValueError, match="curriculum level 'bt_static' is not in league.curriculum"):
+    with pytest.raises(ValueError, match="curriculum stage 3 .* is not one of the 3 stages of league.curriculum"):
         open_league(config(curriculum=LEVELS, bt=1.0), tmp_path)
+
+
+def test_an_older_store_with_a_level_name_resumes_at_the_stage_of_that_level(tmp_path):
+    store = open_league(config(), tmp_path)  # no curriculum: no stage state
+    store.set_state("curriculum_level", "bt_medium")  # what the fixed-BT curriculum kept
+    store.close()
+    store = open_league(config(curriculum=LEVELS, bt=1.0), tmp_path)
+    assert store.get_state("curriculum_stage") == 1 and store.published().facts == {"curriculum_stage": 1}
+    store.close()
+    other = tmp_path / "other"
+    other.mkdir()
+    with open_league(config(), other) as older:
+        older.set_state("curriculum_level", "bt_static")  # a level no stage plays
+    with pytest.raises(ValueError, match="curriculum level 'bt_static' .* is the opponent of no stage"):
+        open_league(config(curriculum=LEVELS, bt=1.0), other)
 
 
 def test_evaluation_matches_give_each_match_and_repeat_with_the_seed(networks):
@@ -144,7 +161,7 @@ def test_evaluation_matches_give_each_match_and_repeat_with_the_seed(networks):
 
 
 @pytest.mark.parametrize("league, key", [
-    (dict(source="league", curriculum=["bt_static"]), "league.curriculum"),
+    (dict(source="league", curriculum=[CurriculumStage(opponent="bt_impossible")]), r"league.curriculum\[0\].opponent"),
     (dict(source="fixed", curriculum=LEVELS), "league.curriculum"),
     (dict(source="league", curriculum=LEVELS, bt=0.0), "league.bt"),
     (dict(source="league", curriculum_threshold=1.5), "league.curriculum_threshold"),

@@ -84,7 +84,7 @@ def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_pas
     with LeagueStore(run_dir / "league.db") as store:
         evals = store.matches(purpose="eval")
         train = store.matches(purpose="train")
-        assert store.get_state("curriculum_level") == "bt_hard"
+        assert store.get_state("curriculum_stage") == 2
     rounds = [evals[i:i + 4] for i in range(0, len(evals), 4)]
     assert [{m.player_b for m in r} for r in rounds] == [{"bt_easy"}, {"bt_medium"}] + [{"bt_hard"}] * 3
     assert [r[0].frames for r in rounds] == [512, 1024, 1536, 2048, 2560]
@@ -92,7 +92,7 @@ def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_pas
     medium = [m.id for m in train if m.player_b == "bt_medium"]
     assert not medium or min(medium) > rounds[0][-1].id  # bt_medium only once the first round has passed
     logged = scalars(run_dir)
-    assert [v for _, v in logged["curriculum/level"]] == [0, 1, 1, 2, 2, 2, 2, 2, 2, 2]
+    assert [v for _, v in logged["curriculum/stage"]] == [0, 1, 1, 2, 2, 2, 2, 2, 2, 2]
     assert [step for step, _ in logged["curriculum/eval_win_rate"]] == [512, 1024, 1536, 2048, 2560]
 
 

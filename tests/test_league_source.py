@@ -7,7 +7,7 @@ import pytest
 
 from league.elo import BT_ANCHORS
 from league.store import LeagueStore
-from league.train.config import LeagueConfig
+from league.train.config import CurriculumStage, LeagueConfig
 from league.train.opponents import BT, MIRROR, SNAPSHOT, LeagueSource
 from models.config import load_model_config
 from models.policy import build_policy
@@ -79,14 +79,15 @@ def test_a_new_published_version_reaches_the_next_match(tmp_path, weights):
     assert worker.view.snapshots == ("snap-1", "snap-2") and worker.version.update == 2
 
 
-def test_a_curriculum_plays_only_the_published_level(tmp_path, weights):
+def test_a_curriculum_plays_only_the_published_stage(tmp_path, weights):
     store = league(tmp_path / "league.db", weights)
-    store.publish(1, curriculum_level="bt_medium")
-    worker = source(store, latest_self=0.0, snapshots=0.0, bt=1.0, curriculum=["bt_easy", "bt_medium", "bt_hard"])
+    store.publish(1, curriculum_stage=1)
+    stages = [CurriculumStage(opponent=level) for level in ("bt_easy", "bt_medium", "bt_hard")]
+    worker = source(store, latest_self=0.0, snapshots=0.0, bt=1.0, curriculum=stages)
     rng = np.random.default_rng(0)
     medium = store.player_id("bt_medium")
     assert {matchup(worker(lane, rng))[:2] for lane in range(8)} == {(BT, medium)}
-    store.set_state("curriculum_level", "bt_hard")  # not yet published
+    store.set_state("curriculum_stage", 2)  # not yet published
     assert matchup(worker(0, rng))[:2] == (BT, medium)
-    store.publish(2, curriculum_level="bt_hard")
+    store.publish(2, curriculum_stage=2)
     assert matchup(worker(0, rng))[:2] == (BT, store.player_id("bt_hard"))

@@ -125,7 +125,9 @@ class MatchEnv(EnvBase):
         lane.seed = int(self.rng.integers(2 ** 31 - 1))
         if lane.matchup.player is not None:
             lane.matchup.player.reset(lane.seed + 1)
-        options = {} if lane.matchup.region is None else {"region": lane.matchup.region}
+        options = dict(lane.matchup.options)  # a curriculum stage's conditions (spawn distance, pings, ...)
+        if lane.matchup.region is not None:
+            options["region"] = lane.matchup.region
         if not self.opponent_nsrl and lane.matchup.kind != MIRROR:
             options["nsrl_agents"] = [lane.agent(LEARNER)]
         lane.observations, infos = lane.arena.reset(seed=lane.seed, options=options)

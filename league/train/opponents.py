@@ -4,7 +4,9 @@ Seat 0 of every training match is the learner; seat 1 is its opponent. At the
 start of each match the env asks its :class:`OpponentSource` for a
 :class:`Matchup`: the opponent's kind and id, the :class:`Player` that acts
 for seat 1 (``None`` in mirror self-play, where the learner's own policy plays
-both seats and both seats' transitions train it) and the spawn region.
+both seats and both seats' transitions train it), the spawn region and any
+other reset options of the arena (a curriculum stage's conditions: spawn
+distance, intel pings, penalty scale; :func:`stage_options`).
 
 The source runs inside each collector worker, built there from the config by
 :func:`make_opponent_source`; its choice needs nothing from the learner
@@ -24,8 +26,9 @@ network act in one batch through :func:`act_all`.
 
 from __future__ import annotations
 
+import dataclasses
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
@@ -34,7 +37,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from league.bt import load_level
+from league.bt import BTLevel, load_level
 from league.matchmaking import LATEST_SELF, NUM_REGIONS, LeagueView, OpponentMix, choose_matchup
 from league.store import LeagueStore, PlayerRecord, Published
 from league.players import BTPlayer, Player, RandomPlayer
@@ -55,6 +58,7 @@ class Matchup:
     opponent_id: int  # stable id of the opponent (the league's player id), reported with the result
     player: Player | None  # acts for seat 1; None: mirror self-play, the learner plays both seats
     region: int | None = None  # spawn region 0-7; None: the arena config's (random when it has none)
+    options: dict = field(default_factory=dict)  # more reset options of the arena (a curriculum stage's)
 
 
 class OpponentSource(Protocol):
@@ -180,6 +184,61 @@ class FixedMixture:
 
 
 LEARNER_NAME = "learner"  # the learner's player name in the league store
+STAGE_KEY = "curriculum_stage"  # store state and published fact: the index of the curriculum's current stage
+RANDOM_OPPONENT = "random"  # a curriculum stage's opponent playing random legal actions (not a BT level)
+STAGE_KNOBS = ("reaction_s", "aim_error_deg")  # the BTLevel knobs a curriculum stage may override
+
+
+def stage_overrides(stage) -> dict[str, float]:
+    """The BT knobs a curriculum stage (``league.train.config.CurriculumStage``) sets, in STAGE_KNOBS order."""
+    return {k: float(getattr(stage, k)) for k in STAGE_KNOBS if getattr(stage, k) is not None}
+
+
+def stage_player(stage) -> tuple[str, str]:
+    """(name, kind) of a stage's opponent in the league store: the level itself (``bt_easy``, anchored
+    for the BT_ANCHORS levels), or an unanchored player of its own when the stage overrides knobs
+    (``bt_easy[reaction_s=2,aim_error_deg=4]``), so a weakened level never counts as the real one."""
+    if stage.opponent == RANDOM_OPPONENT:
+        return RANDOM_OPPONENT, "random"
+    knobs = ",".join(f"{k}={v:g}" for k, v in stage_overrides(stage).items())
+    return (f"{stage.opponent}[{knobs}]" if knobs else stage.opponent), "bt"
+
+
+def stage_level(stage) -> BTLevel | None:
+    """A stage's BT level with its knob overrides (validated; ValueError names the knob), None for random."""
+    if stage.opponent == RANDOM_OPPONENT:
+        return None
+    level = load_level(stage.opponent)
+    overrides = stage_overrides(stage)
+    if not overrides:
+        return level
+    return dataclasses.replace(level, name=stage_player(stage)[0], **overrides).validate()
+
+
+def stage_options(stage) -> dict:
+    """The arena's reset options of a stage's matches (``envs.parallel_env(...).reset(options=...)``):
+    ``intel_ping_s`` and ``penalty_scale``, and ``spawn_distance`` (min, max) unless the stage keeps the arena's."""
+    options = {"intel_ping_s": float(stage.intel_ping_s), "penalty_scale": float(stage.penalty_scale)}
+    if stage.spawn_distance is not None:
+        options["spawn_distance"] = tuple(float(d) for d in stage.spawn_distance)
+    return options
+
+
+class StageSource:
+    """Every match against one curriculum stage's opponent (its level with its overrides, or random) in the
+    stage's conditions, spawn regions drawn uniformly: the league's evaluation rounds
+    (``league.manager.evaluation_matches``)."""
+
+    def __init__(self, stage, decision_hz: float, opponent_id: int = 0):
+        self.level = stage_level(stage)
+        self.kind = RANDOM if self.level is None else BT
+        self.options = stage_options(stage)
+        self.opponent_id, self.decision_hz = opponent_id, decision_hz
+
+    def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
+        region = int(rng.choice(NUM_REGIONS))
+        player = RandomPlayer() if self.level is None else BTPlayer(self.level, self.decision_hz)
+        return Matchup(self.kind, self.opponent_id, player, region, dict(self.options))
 
 
 class LeagueSource:
@@ -196,8 +255,10 @@ class LeagueSource:
     the next version, so a worker's league does not depend on when it reads
     (with ``algo.mode=async`` the workers collect while the learner
     publishes: which version a match sees then depends on timing).
-    In a curriculum (``league.curriculum``) the BT levels are the published
-    current level alone.
+    In a curriculum (``league.curriculum``) the BT share plays the published
+    current stage's opponent alone (its level with the stage's knob overrides,
+    or random), and every matchup carries the stage's reset options
+    (:func:`stage_options`).
 
     Each match's choice (``league.matchmaking.choose_matchup``) draws from a
     generator of its own, keyed by the worker env's seed, the lane and the
@@ -215,7 +276,8 @@ class LeagueSource:
         self.mix = OpponentMix(league.latest_self, league.snapshots, league.bt, league.pfsp_weighting)
         self.region_mode = league.region_mode
         self.regions = None if league.regions is None else [int(r) for r in league.regions]
-        self.curriculum = bool(league.curriculum)
+        self.stages = list(league.curriculum)
+        self.stage: int | None = None  # the published current stage (a curriculum's)
         self.model, self.decision_hz = model, decision_hz
         self._store = None  # opened in the worker, at the first match
         self.version: Published | None = None  # the published version the view is of
@@ -227,7 +289,8 @@ class LeagueSource:
         self._by_region = np.zeros((NUM_REGIONS, 2))  # region -> [score, games] of the learner
         self._started: dict[int, int] = {}  # lane -> matches started in it
         self._frozen: dict[str, FrozenPolicy] = {}
-        self._levels: dict = {}
+        # BT levels by player name; a stage with knob overrides has a player (and a level) of its own
+        self._levels: dict = {stage_player(s)[0]: stage_level(s) for s in self.stages if s.opponent != RANDOM_OPPONENT}
 
     def _refresh(self) -> None:
         """Move the view to the latest published version, if there is a newer one."""
@@ -246,8 +309,9 @@ class LeagueSource:
         players = self._store.players(through=published.players)
         self._records = {p.name: p for p in players}
         self._ids = {p.name: self._store.player_id(p.name) for p in players}
-        if self.curriculum:
-            bts = (published.facts["curriculum_level"],)
+        if self.stages:
+            self.stage = int(published.facts[STAGE_KEY])
+            bts = (stage_player(self.stages[self.stage])[0],)
         else:
             bts = tuple(p.name for p in players if p.kind == "bt")
         # score rates with one virtual draw, so an unplayed opponent or region counts as even
@@ -268,18 +332,21 @@ class LeagueSource:
     def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
         self._refresh()
         name, region = choose_matchup(self.view, self.mix, self.region_mode, self.regions, self.match_rng(lane, rng))
+        options = stage_options(self.stages[self.stage]) if self.stages else {}
         if name == LATEST_SELF:
-            return Matchup(MIRROR, self._store.player_id(LEARNER_NAME), None, region)
+            return Matchup(MIRROR, self._store.player_id(LEARNER_NAME), None, region, options)
         record = self._records[name]
         if record.kind == "bt":
             level = self._levels.get(name) or self._levels.setdefault(name, load_level(name))
             player = BTPlayer(level, self.decision_hz)
             kind = BT
+        elif record.kind == "random":
+            player, kind = RandomPlayer(), RANDOM
         else:
             if record.path not in self._frozen:
                 self._frozen[record.path] = FrozenPolicy(self.model, record.path)
             player, kind = PolicyPlayer(self._frozen[record.path]), SNAPSHOT
-        return Matchup(kind, self._ids[name], player, region)
+        return Matchup(kind, self._ids[name], player, region, options)
 
 
 # league.source -> the class that chooses opponents.
