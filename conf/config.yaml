@@ -23,6 +23,7 @@ experiment: default
 seed: 0
 device: cpu        # the learner's device: cpu, cuda or cuda:N; collection stays on the CPU
 threads: 1         # torch threads of the learner process (0: one per CPU core); see TrainConfig.threads
+time_limit_minutes: 0.0  # stop with a checkpoint after this many minutes of training (0: none)
 resume: null       # a run directory to continue
 
 hydra:

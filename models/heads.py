@@ -20,7 +20,9 @@ over the whole 9-value action that ``ProbabilisticActor`` builds and
 * ``entropy()`` is the sum over heads of each head's entropy given the values
   before it, along the stored ``action`` when the distribution was built with
   one (as in the loss), else along a fresh sample: a one-sample estimate of
-  the joint entropy by the chain rule; ``head_entropy()`` gives each head's;
+  the joint entropy by the chain rule; ``head_entropy()`` gives each head's,
+  ``head_entropy(normalized=True)`` each divided by log(its legal values at
+  that step) (0 where one value is legal), on a 0..1 scale for every head;
 * ``mode`` / ``deterministic_sample``: greedy decoding, each head's most
   likely legal value given the greedy values before it.
 """
@@ -41,6 +43,12 @@ MAX_HEAD = max(HEAD_SIZES)
 
 def _masked_log_softmax(logits: torch.Tensor, legal: torch.Tensor) -> torch.Tensor:
     return torch.log_softmax(logits.masked_fill(~legal, torch.finfo(logits.dtype).min), dim=-1)
+
+
+def normalized_entropy(entropy: torch.Tensor, legal_count: torch.Tensor) -> torch.Tensor:
+    """``entropy / log(legal_count)``, 0 where at most one value is legal (its entropy is 0 anyway)."""
+    # The divisor is never log(1) = 0, even where it is not selected: 0/0 would make the gradient NaN.
+    return torch.where(legal_count > 1, entropy / torch.log(legal_count.clamp_min(2).to(entropy.dtype)), 0.0)
 
 
 def _with_fallback(legal: torch.Tensor, env: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -200,13 +208,20 @@ class AutoregressiveMaskedHeads(D.Distribution):
     def log_prob(self, value: torch.Tensor) -> torch.Tensor:
         return self.head_log_prob(value).sum(-1)
 
-    def head_entropy(self) -> torch.Tensor:
-        """Each head's entropy ``[*batch, NUM_HEADS]`` given the earlier values (stored action, or a sample)."""
+    def head_entropy_and_legal_count(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each head's entropy ``[*batch, NUM_HEADS]`` given the earlier values (stored action, or a sample),
+        and how many values it could take there (the same shape)."""
         if self._teacher is None:
             log_probs, legal = self._teacher_pass(self.sample())
         else:
             log_probs, legal = self._teacher
-        return -torch.where(legal, log_probs.exp() * log_probs, 0.0).sum(-1)
+        return -torch.where(legal, log_probs.exp() * log_probs, 0.0).sum(-1), legal.sum(-1)
+
+    def head_entropy(self, normalized: bool = False) -> torch.Tensor:
+        """Each head's entropy ``[*batch, NUM_HEADS]`` given the earlier values (stored action, or a sample);
+        ``normalized``: over log(the head's legal values there), 0 where only one is legal."""
+        entropy, legal_count = self.head_entropy_and_legal_count()
+        return normalized_entropy(entropy, legal_count) if normalized else entropy
 
     def entropy(self) -> torch.Tensor:
         return self.head_entropy().sum(-1)

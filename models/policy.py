@@ -6,7 +6,7 @@ heads (actor) and value head (critic), as TorchRL operators.
     collector = Collector(env, policy.actor, ...)
     gae = GAE(gamma=..., lmbda=..., value_network=policy.value)
     gae.set_keys(**policy.keys.advantage_keys())
-    loss = policy.ppo_loss(clip_epsilon=0.2, entropy_coeff=0.01)
+    loss = policy.ppo_loss(clip_epsilon=0.2, entropy_coeff=0.01)   # a HeadEntropyPPOLoss
 
 ``policy.networks`` owns every parameter under stable names: snapshot it with
 :func:`models.snapshots.save_policy_weights`. ``policy.actor`` and
@@ -21,12 +21,20 @@ both the policy and the value loss; ``shared_trunk=False`` gives it the full
 ``value`` network instead (the trunk runs twice, as with TorchRL's
 ``ActorValueOperator``). Either way compute the advantage before the loss
 (``GAE`` over ``policy.value``), not inside it.
+
+The loss is :class:`HeadEntropyPPOLoss`, a ``ClipPPOLoss`` whose entropy
+bonus weighs each of the nine heads apart (``entropy_head_coeffs``) and may
+normalise each head's entropy by log(its legal values) (``entropy_normalized``);
+with neither it is ClipPPOLoss's bonus on the sum of the heads' entropies.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
+import torch
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
@@ -34,11 +42,11 @@ from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
 from envs import AGENTS
-from envs.spaces import OBSERVATION_KEYS
+from envs.spaces import HEAD_NAMES, OBSERVATION_KEYS
 from models.config import ModelConfig
 from models.core import RecurrentCore
 from models.encoders import ObservationEncoder
-from models.heads import AutoregressiveHeads, AutoregressiveMaskedHeads
+from models.heads import AutoregressiveHeads, AutoregressiveMaskedHeads, normalized_entropy
 
 # The observation parts the encoders read, in ObservationEncoder.forward's order.
 ENCODED_PARTS = ("basic", "opponent", "env", "depth", "lidar")
@@ -138,17 +146,88 @@ class Policy:
         """The ``TensorDictPrimer`` that adds the LSTM state to the env (append with ``InitTracker``)."""
         return self.networks.core.make_tensordict_primer()
 
-    def ppo_loss(self, shared_trunk: bool = True, **kwargs) -> ClipPPOLoss:
-        """A ``ClipPPOLoss`` over this actor and value, keys set for the group; kwargs go to ClipPPOLoss.
+    def ppo_loss(self, shared_trunk: bool = True, entropy_head_coeffs: Mapping[str, float] | None = None,
+                 entropy_normalized: bool = False, **kwargs) -> "HeadEntropyPPOLoss":
+        """A :class:`HeadEntropyPPOLoss` over this actor and value, keys set for the group; other kwargs go
+        to ``ClipPPOLoss`` (``entropy_coeff``: the base weight of the entropy bonus, 0.01 by default).
 
         ``shared_trunk``: the critic is ``value_head`` over the core features
         the actor computed in the same call (one trunk pass); else the full
-        ``value`` network. The batch must hold the advantage already.
+        ``value`` network. ``entropy_head_coeffs``: multipliers of
+        ``entropy_coeff`` by head name (1 for a head not named);
+        ``entropy_normalized``: each head's entropy over log(its legal values).
+        The batch must hold the advantage already.
         """
-        loss = ClipPPOLoss(self.actor, self.value_head if shared_trunk else self.value, **kwargs)
+        loss = HeadEntropyPPOLoss(self.actor, self.value_head if shared_trunk else self.value,
+                                  head_coeffs=entropy_head_coeffs, entropy_normalized=entropy_normalized, **kwargs)
         loss.set_keys(**self.keys.advantage_keys(), action=self.keys.agent(self.keys.action),
                       sample_log_prob=self.keys.agent(self.keys.log_prob))
         return loss
+
+
+class HeadEntropyPPOLoss(ClipPPOLoss):
+    """``ClipPPOLoss`` with an entropy bonus per action head: ``-sum_h coeff_h * H_h``, averaged over the
+    loss mask's valid steps like the other terms.
+
+    ``H_h`` is head ``h``'s entropy given the values of the heads before it (along the stored action), and
+    with ``entropy_normalized`` that entropy over log(the head's legal values at the step), 0 where only one
+    value is legal (:func:`models.heads.normalized_entropy`): every head's bonus then lies in 0..1, so a head
+    of 2 values that is legal on few steps (fire) is not drowned out by heads of 17. ``coeff_h`` is
+    ``entropy_coeff * head_coeffs.get(h, 1.0)``.
+
+    Why a subclass: TorchRL already weighs entropies per head when ``entropy_coeff`` is a mapping, but only
+    for a ``CompositeDistribution``; the nine heads here are one auto-regressive distribution. Overriding
+    ``_get_entropy`` to hand ClipPPOLoss the heads' entropies as a TensorDict lets its own per-head
+    weighting (``_weighted_loss_entropy``) and loss mask do the rest, inside the one actor pass the loss makes
+    anyway. Computing the bonus in the learner instead (entropy_coeff=0 here) would need the loss's
+    distribution, which ClipPPOLoss does not return: a second pass of the LSTM over every minibatch.
+
+    Outputs besides ClipPPOLoss's: ``entropy`` is the sum of the heads' entropies in nats (the joint
+    entropy by the chain rule) over the valid steps, whatever the weighting, as with a plain ClipPPOLoss;
+    ``head_entropy`` ``[NUM_HEADS]`` each head's mean in nats over the valid steps, and
+    ``head_entropy_normalized`` the mean of ``H_h / log(legal values)`` over the valid steps where head
+    ``h`` had a choice (1: uniform, 0: deterministic; NaN if it never had one).
+    """
+
+    def __init__(self, actor_network, critic_network=None, *, entropy_coeff: float = 0.01,
+                 head_coeffs: Mapping[str, float] | None = None, entropy_normalized: bool = False, **kwargs):
+        head_coeffs = dict(head_coeffs or {})
+        unknown = sorted(set(head_coeffs) - set(HEAD_NAMES))
+        if unknown:
+            raise ValueError(f"entropy coefficients for unknown heads {unknown}; the heads are {list(HEAD_NAMES)}")
+        coeffs = {name: float(entropy_coeff) * float(head_coeffs.get(name, 1.0)) for name in HEAD_NAMES}
+        super().__init__(actor_network, critic_network, entropy_coeff=coeffs, **kwargs)
+        self.entropy_normalized = entropy_normalized
+        self._heads_seen = None  # (entropy, legal counts) of the last _get_entropy, read back by forward
+
+    def _get_entropy(self, dist: AutoregressiveMaskedHeads, adv_shape: torch.Size) -> TensorDictBase:
+        entropy, legal_count = dist.head_entropy_and_legal_count()  # [*batch, NUM_HEADS]
+        self._heads_seen = (entropy.detach(), legal_count)
+        bonus = normalized_entropy(entropy, legal_count) if self.entropy_normalized else entropy
+        # One leaf per head, [*batch, 1] like ClipPPOLoss's own entropy; _weighted_loss_entropy weighs them.
+        return TensorDict({name: bonus[..., h, None] for h, name in enumerate(HEAD_NAMES)},
+                          batch_size=bonus.shape[:-1])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = super().forward(tensordict)
+        seen, self._heads_seen = self._heads_seen, None
+        if seen is None:  # entropy_bonus=False
+            return out
+        entropy, legal_count = seen
+        valid = torch.ones_like(entropy[..., 0], dtype=torch.bool)
+        for key in self._loss_mask_keys():
+            mask = tensordict.get(key, None)
+            if mask is not None:
+                valid = valid & self._expand_loss_mask(mask.bool(), valid)
+        valid = valid.unsqueeze(-1).expand_as(entropy)
+        steps = valid.sum(tuple(range(valid.ndim - 1))).clamp_min(1)
+        head_mean = torch.where(valid, entropy, 0.0).sum(tuple(range(entropy.ndim - 1))) / steps
+        out.set("entropy", head_mean.sum())
+        out.set("head_entropy", head_mean)
+        choice = valid & (legal_count > 1)
+        norm = torch.where(choice, normalized_entropy(entropy, legal_count), 0.0).sum(tuple(range(entropy.ndim - 1)))
+        out.set("head_entropy_normalized", norm / choice.sum(tuple(range(choice.ndim - 1))))  # 0/0: NaN
+        return out
 
 
 def _actor(module: TensorDictSequential, networks: PolicyNetworks, keys: PolicyKeys,

@@ -97,6 +97,10 @@ def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
     ("collector.backend=slurm", "collector.backend"),
     (("collector.workers=0", "algo.mode=async"), "collector.workers"),
     (("collector.workers=0", "collector.backend=ray"), "collector.workers"),
+    ("+algo.entropy_head_coeffs.trigger=2.0", "algo.entropy_head_coeffs"),
+    ("algo.entropy_head_coeffs.fire=-1", "algo.entropy_head_coeffs"),
+    ("algo.advantage_norm=epoch", "algo.advantage_norm"),
+    ("algo.entropy_coeff=-0.01", "algo.entropy_coeff"),
 ])
 def test_a_value_out_of_range_is_a_config_error_naming_the_key(override, key):
     with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
@@ -107,3 +111,19 @@ def test_a_value_out_of_range_is_a_config_error_naming_the_key(override, key):
 def test_asking_for_a_gpu_where_there_is_none_is_a_config_error():
     with pytest.raises(ConfigError, match="device='cuda'.*torch sees none"):
         to_train_config(_compose("device=cuda"))
+
+
+def test_the_algo_groups_base_file_holds_the_schemas_defaults():
+    """conf/algo/ppo.yaml is AlgoConfig's defaults, key for key (fast and impala are deltas on it)."""
+    from league.train.config import AlgoConfig
+
+    ppo = OmegaConf.to_container(OmegaConf.load(CONF / "algo" / "ppo.yaml"))
+    defaults = dataclasses.asdict(AlgoConfig())
+    assert {key: defaults[key] for key in ppo} == ppo
+    assert to_train_config(_compose()).algo == AlgoConfig()
+
+
+def test_per_head_entropy_multipliers_merge_by_head_on_the_command_line():
+    config = to_train_config(_compose("+algo.entropy_head_coeffs.lean=2.0"))
+    assert config.algo.entropy_head_coeffs == {"fire": 3.0, "lean": 2.0}
+    assert to_train_config(_compose("algo.entropy_head_coeffs.fire=1.0")).algo.entropy_head_coeffs == {"fire": 1.0}

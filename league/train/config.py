@@ -12,20 +12,22 @@ files), raising :class:`ConfigError` naming the key.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from envs.config import ArenaConfig, make_config
+from envs.spaces import HEAD_NAMES
 from models.config import ModelConfig
 from league.bt import load_level
-from league.elo import BT_ANCHORS
 from league.matchmaking import OpponentMix
-from league.train.opponents import OPPONENT_KINDS, SOURCES
+from league.train.opponents import OPPONENT_KINDS, RANDOM_OPPONENT, SOURCES, STAGE_KNOBS
 
 
 class ConfigError(ValueError):
@@ -39,13 +41,25 @@ class AlgoConfig:
     gamma: float = 0.995  # discount per decision (10 Hz: a horizon of about 20 s)
     gae_lambda: float = 0.95  # GAE's bias/variance trade-off
     clip_epsilon: float = 0.2  # PPO's ratio clip
-    entropy_coeff: float = 0.01  # weight of the entropy bonus (sum over the nine heads)
+    entropy_coeff: float = 0.01  # base weight of the entropy bonus, per head (see entropy_head_coeffs)
+    # Multipliers of entropy_coeff by head name (envs.spaces.HEAD_NAMES), 1 for a head not named: the bonus is
+    # sum_h entropy_coeff * entropy_head_coeffs[h] * H_h, averaged over the learner's steps. A command-line
+    # override merges into this dict (algo.entropy_head_coeffs.lean=2); set a head to 1.0 to drop its multiplier.
+    entropy_head_coeffs: Dict[str, float] = field(default_factory=lambda: {"fire": 3.0})
+    # Each head's entropy H_h divided by log(its legal values at that step), 0 where only one is legal: every head's
+    # bonus is on the same 0..1 scale, so a 2-value head (fire) is not drowned out by 17-value ones (motion)
+    entropy_normalized: bool = True
     critic_coeff: float = 0.5  # weight of the value loss
     loss_critic_type: str = "smooth_l1"  # value loss: l1, l2 or smooth_l1
     epochs: int = 2  # passes over each batch
     minibatch_size: int = 2048  # learner steps per minibatch, in whole sequences
     sequence_length: int = 32  # steps per training sequence; the LSTM restarts from the stored state at its start
-    normalize_advantage: bool = True  # standardise advantages over each batch's learner steps
+    # Advantage standardisation over the learner's steps: minibatch (each minibatch's valid steps, as CleanRL,
+    # SB3 and Sample Factory do), batch (the whole batch, once) or none
+    advantage_norm: str = "minibatch"
+    # Divide rewards by a running std of the discounted return (Gymnasium's NormalizeReward, SB3's VecNormalize),
+    # so the critic regresses returns of order 1 (league.train.ppo.ReturnNormalizer, saved in checkpoints)
+    normalize_returns: bool = True
     lr: float = 3.0e-4  # Adam's learning rate at the start
     lr_schedule: str = "linear"  # constant, linear or cosine, from lr to lr_final over total_frames
     lr_final: float = 3.0e-5
@@ -86,6 +100,20 @@ class OpponentEntry:
 
 
 @dataclass
+class CurriculumStage:
+    """One stage of the league's curriculum (``league.curriculum``): the opponent of its training and
+    evaluation matches and the conditions they are played in."""
+
+    opponent: str  # a BT level of conf/bt/ (bt_static, bt_easy, bt_medium, bt_hard) or random
+    spawn_distance: Optional[List[float]] = None  # [min, max] metres between the spawn points; null: the arena's
+    intel_ping_s: float = 0.0  # the opponent's position is revealed to both sides every this many seconds; 0: never
+    penalty_scale: float = 1.0  # times the human-like penalty reward terms; 0: off, phased in as the agent wins
+    reaction_s: Optional[float] = None  # overrides the BT level's knob of that name (league.bt.levels.BTLevel)
+    aim_error_deg: Optional[float] = None  # ... and this one; null: the level's own
+    floor: bool = False  # once reached, the curriculum never goes back below this stage
+
+
+@dataclass
 class LeagueConfig:
     """Who the learner plays (``conf/league/*.yaml``); the league issue adds matchmaking here."""
 
@@ -104,11 +132,13 @@ class LeagueConfig:
     region_mode: str = "hard"  # hard: regions where the learner wins least more often; uniform
     snapshot_every: int = 100  # updates between snapshots of the learner (source league) ...
     min_snapshots: int = 4  # ... fewer when the run is short: at least this many snapshots per run
-    # fixed-BT curriculum (source league): the BT share plays one level at a time, in this order, moving
-    # up when the learner's win rate on evaluation matches against it reaches curriculum_threshold
-    curriculum: List[str] = field(default_factory=list)  # BT levels, e.g. [bt_easy, bt_medium, bt_hard]; []: none
-    curriculum_threshold: float = 0.7  # evaluation win rate (wins / matches) that moves the level up
-    eval_every: int = 50  # updates between evaluation rounds against the current level ...
+    # curriculum (source league): the BT share plays one stage's opponent at a time, in its conditions, in
+    # this order, moving up when the learner's win rate on evaluation matches of the stage reaches
+    # curriculum_threshold and down when it falls below curriculum_demote_below
+    curriculum: List[CurriculumStage] = field(default_factory=list)  # e.g. [{opponent: bt_easy}, ...]; []: none
+    curriculum_threshold: float = 0.7  # evaluation win rate (wins / matches) that moves the stage up
+    curriculum_demote_below: float = 0.0  # evaluation win rate below which it moves down (to its floor); 0: never
+    eval_every: int = 50  # updates between evaluation rounds of the current stage ...
     min_evaluations: int = 4  # ... fewer when the run is short: at least this many rounds per run
     eval_matches: int = 32  # matches per evaluation round (recorded with purpose eval)
 
@@ -157,6 +187,9 @@ class TrainConfig:
     # Torch threads of the learner process; 0: one per CPU core. One by default: the network's ops are
     # small, and a second thread on a core another process uses slows PPO several times over.
     threads: int = 1
+    # Stop (with a checkpoint) once the training loop has run this many minutes over all sessions of the
+    # run, whatever collector.total_frames says; 0: no limit. benchmarks/learning.py measures by it.
+    time_limit_minutes: float = 0.0
     resume: Optional[str] = None  # a run directory to continue (its own config is used)
 
     @property
@@ -193,6 +226,7 @@ def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
         raise ConfigError(str(err)) from None
     league = values.pop("league")
     league["opponents"] = [OpponentEntry(**entry) for entry in league["opponents"]]
+    league["curriculum"] = [CurriculumStage(**stage) for stage in league["curriculum"]]
     config = TrainConfig(env=arena, model=model, algo=AlgoConfig(**values.pop("algo")),
                          collector=CollectorConfig(**values.pop("collector")), league=LeagueConfig(**league),
                          logger=LoggerConfig(**values.pop("logger")), paper=PaperConfig(**values.pop("paper")),
@@ -201,12 +235,47 @@ def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
     return config
 
 
+def _check_stage(stage: CurriculumStage, key: str) -> None:
+    """One curriculum stage: its opponent, conditions and knob overrides."""
+    def finite(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    if stage.opponent != RANDOM_OPPONENT:
+        try:
+            base = load_level(stage.opponent)
+        except ValueError as err:
+            raise ConfigError(f"{key}.opponent={stage.opponent!r}: expected {RANDOM_OPPONENT} or a BT level; {err}") \
+                from None
+    d = stage.spawn_distance
+    _need(d is None or (len(d) == 2 and all(finite(v) for v in d) and 0 < d[0] <= d[1]), f"{key}.spawn_distance",
+          d, "null (the arena's) or [min, max] metres with 0 < min <= max")
+    _need(finite(stage.intel_ping_s) and stage.intel_ping_s >= 0, f"{key}.intel_ping_s", stage.intel_ping_s,
+          ">= 0 seconds (0: never)")
+    _need(finite(stage.penalty_scale) and 0 <= stage.penalty_scale <= 1, f"{key}.penalty_scale", stage.penalty_scale,
+          "in [0, 1]")
+    for knob in STAGE_KNOBS:
+        value = getattr(stage, knob)
+        if value is None:
+            continue
+        _need(stage.opponent != RANDOM_OPPONENT, f"{key}.{knob}", value, f"null with opponent {RANDOM_OPPONENT}")
+        _need(finite(value), f"{key}.{knob}", value, "a finite number or null (the level's own)")
+        try:
+            dataclasses.replace(base, **{knob: float(value)}).validate()
+        except ValueError as err:
+            raise ConfigError(f"{key}.{knob}={value!r}: {err}") from None
+
+
 def check(config: TrainConfig) -> None:
     """Ranges and names the types cannot express."""
     a, c, g, lg = config.algo, config.collector, config.league, config.logger
     for key in ("gamma", "gae_lambda"):
         _need(0.0 < getattr(a, key) <= 1.0, f"algo.{key}", getattr(a, key), "in (0, 1]")
     _need(a.clip_epsilon > 0, "algo.clip_epsilon", a.clip_epsilon, "> 0")
+    _need(a.entropy_coeff >= 0, "algo.entropy_coeff", a.entropy_coeff, ">= 0")
+    _need(set(a.entropy_head_coeffs) <= set(HEAD_NAMES) and all(v >= 0 for v in a.entropy_head_coeffs.values()),
+          "algo.entropy_head_coeffs", a.entropy_head_coeffs, f"multipliers >= 0 of heads among {list(HEAD_NAMES)}")
+    _need(a.advantage_norm in ("batch", "minibatch", "none"), "algo.advantage_norm", a.advantage_norm,
+          "batch, minibatch or none")
     _need(a.loss_critic_type in ("l1", "l2", "smooth_l1"), "algo.loss_critic_type", a.loss_critic_type,
           "l1, l2 or smooth_l1")
     _need(a.epochs >= 1, "algo.epochs", a.epochs, ">= 1")
@@ -254,10 +323,12 @@ def check(config: TrainConfig) -> None:
     _need(g.min_snapshots >= 0, "league.min_snapshots", g.min_snapshots, ">= 0")
     if g.curriculum:
         _need(g.source == "league", "league.curriculum", g.curriculum, "[] unless league.source=league")
-        _need(all(level in BT_ANCHORS for level in g.curriculum) and len(set(g.curriculum)) == len(g.curriculum),
-              "league.curriculum", g.curriculum, f"distinct BT levels of the league, from {list(BT_ANCHORS)}")
-        _need(g.bt > 0, "league.bt", g.bt, "> 0 with a curriculum (its share plays the current level)")
+        _need(g.bt > 0, "league.bt", g.bt, "> 0 with a curriculum (its share plays the current stage)")
+    for i, stage in enumerate(g.curriculum):
+        _check_stage(stage, f"league.curriculum[{i}]")
     _need(0.0 <= g.curriculum_threshold <= 1.0, "league.curriculum_threshold", g.curriculum_threshold, "in [0, 1]")
+    _need(0.0 <= g.curriculum_demote_below <= 1.0, "league.curriculum_demote_below", g.curriculum_demote_below,
+          "in [0, 1] (0: never)")
     _need(g.eval_every >= 1, "league.eval_every", g.eval_every, ">= 1")
     _need(g.min_evaluations >= 0, "league.min_evaluations", g.min_evaluations, ">= 0")
     _need(g.eval_matches >= 1, "league.eval_matches", g.eval_matches, ">= 1")
@@ -279,6 +350,7 @@ def check(config: TrainConfig) -> None:
     _need(len(pp.range_distances) > 0 and all(d > 0 for d in pp.range_distances), "paper.range_distances",
           pp.range_distances, "a non-empty list of distances > 0 metres")
     _need(config.threads >= 0, "threads", config.threads, ">= 0")
+    _need(config.time_limit_minutes >= 0, "time_limit_minutes", config.time_limit_minutes, ">= 0 (0: no limit)")
     _need(config.device == "cpu" or config.device.startswith("cuda"), "device", config.device,
           "cpu, cuda or cuda:N")
     if config.device.startswith("cuda"):

@@ -6,7 +6,8 @@ Read top to bottom, :func:`train` is the whole algorithm:
     loop until collector.total_frames:
         collect     a batch of [lanes, steps] matches, the opponents inside the workers
                     (algo.mode=async: the workers go on collecting while the learner learns)
-        prepare     GAE (async: V-trace) and the learner's sequences (league.train.ppo.learner_sequences)
+        prepare     rewards over the running return std, GAE (async: V-trace) and the learner's sequences
+                    (league.train.ppo.learner_sequences)
         learn       PPO epochs over minibatches of whole sequences
         sync        the new weights to the collector's workers
         log         tensorboard scalars, console progress, finished matches
@@ -151,7 +152,8 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
     last_saved, last_save_time = counters.updates, time.monotonic()
     try:
         stream = batches(collector)
-        while counters.frames < total and not stop.is_set():
+        time_limit_s = 60.0 * config.time_limit_minutes or float("inf")
+        while counters.frames < total and counters.seconds < time_limit_s and not stop.is_set():
             start = time.perf_counter()
             try:
                 with _threads(collect_threads):
@@ -162,7 +164,8 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
                 raise
             collected = time.perf_counter()
             # Async batches were acted by older weights: V-trace re-scores them with the learner's policy.
-            sequences = learner_sequences(data, run.acting if synchronous else run.policy, config.algo)
+            sequences = learner_sequences(data, run.acting if synchronous else run.policy, config.algo,
+                                          returns=run.learner.returns)  # scales the rewards (normalize_returns)
             stats = run.learner.update(sequences, progress=counters.frames / total)
             run.sync_acting_weights()
             lag = policy_lag(data, pushed)

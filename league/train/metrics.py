@@ -113,6 +113,9 @@ class TrainingLog:
         self.scalar("entropy/total", stats.entropy, frames)
         for head, value in stats.head_entropy.items():
             self.scalar(f"entropy/{head}", value, frames)
+        for head, value in stats.head_entropy_normalized.items():  # H / log(legal values), where it had a choice
+            self.scalar(f"entropy_normalized/{head}", value, frames)
+        self.scalar("loss/return_std", stats.return_std, frames)  # the rewards' divisor (algo.normalize_returns)
         for phase in ("collect", "learn", "total"):
             self.scalar(f"speed/frames_per_s_{phase}", getattr(speed, phase), frames)
         self.scalar("speed/learner_samples", stats.samples, frames)
