@@ -78,7 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     def play(path: Path, opponent: str, matches: int):
         state = read_checkpoint(path)
         policy.networks.load_state_dict(state["networks"])
-        result = evaluate(policy, arena, OpponentEntry(kind="bt", name=opponent), matches, lanes=16, seed=args.seed)
+        result = evaluate(policy, arena, OpponentEntry(kind="bt", name=opponent), matches, lanes=16, seed=args.seed,
+                          opponent_nsrl=config.league.opponent_nsrl)  # the opponent plays as in training
         return state["counters"], result
 
     curve = []

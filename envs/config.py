@@ -91,6 +91,10 @@ class NsrlConfig:
     navmesh_slice_steps: int = 10  # navmesh requests are honoured every this many decisions
     navmesh_time_limit_s: float = 30.0  # a running path stops after this long
     navmesh_true_target: bool = False  # path to the opponent's true position, not its last known one
+    # navmesh_target with nothing known of the opponent searches: a path to the nearest of the least
+    # visited cells of the spawn region (the map with spawn_area=map), search_cell_m on a side
+    navmesh_search: bool = True
+    search_cell_m: float = 10.0
     confidence_angle_deg: float = math.degrees(math.atan(40.0 / 1500.0))  # the paper's baseline angle
     burst_gap_s: float = 0.25  # a shot this soon after the previous one lands within r/3 of it
     engage_angle_deg: float = 15.0  # the rule takes a shot only when the barrel points this close to the target
@@ -164,6 +168,7 @@ class ArenaConfig:
         need(self.combatant.max_health > 0, "combatant.max_health", "> 0")
         need(self.nsrl.navmesh_slice_steps >= 1, "nsrl.navmesh_slice_steps", ">= 1")
         need(self.nsrl.navmesh_time_limit_s > 0, "nsrl.navmesh_time_limit_s", "> 0")
+        need(self.nsrl.search_cell_m >= 1.0, "nsrl.search_cell_m", ">= 1 metre")
         need(0 < self.nsrl.confidence_angle_deg < 45, "nsrl.confidence_angle_deg", "in (0, 45) degrees")
         need(self.nsrl.burst_gap_s >= 0, "nsrl.burst_gap_s", ">= 0")
         need(0 < self.nsrl.engage_angle_deg <= 180, "nsrl.engage_angle_deg", "in (0, 180] degrees")

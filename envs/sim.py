@@ -90,8 +90,8 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
  P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE, P_RELOAD_BELOW, P_STEP_WALK,
- P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F) = range(54)
-NUM_PARAMS = 54
+ P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F, P_SEARCH) = range(55)
+NUM_PARAMS = 55
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -1132,7 +1132,8 @@ def _write_masks(st, world, prm, a, M):
         M[pt + sp.PATH_ATOMIC] = M[pt + sp.PATH_NAVMESH_TARGET] = M[pt + sp.PATH_NAVMESH_COVER] = 0
     else:
         on_slice = int(world[W_STEP]) % int(prm[P_SLICE]) == 0
-        known = st[a, S_SEEN_T] > NEVER / 2 or st[a, S_HEARD_T] > NEVER / 2 or prm[P_TRUE_TARGET] > 0
+        known = (st[a, S_SEEN_T] > NEVER / 2 or st[a, S_HEARD_T] > NEVER / 2 or prm[P_TRUE_TARGET] > 0
+                 or prm[P_SEARCH] > 0)  # nothing known: navmesh_target searches (ArenaCore._search_goal)
         if not (on_slice and known):
             M[pt + sp.PATH_NAVMESH_TARGET] = 0
         if not (on_slice and st[a, S_NAV_I] < st[a, S_NAV_N]):
@@ -1286,6 +1287,10 @@ class ArenaCore:
         column_angles = 0.5 * math.radians(config.view_fov_deg) * (1.0 - (2.0 * np.arange(DEPTH_W) + 1.0) / DEPTH_W)
         self.column_dirs = np.stack([np.cos(column_angles), np.sin(column_angles)], axis=1)
         self.nav_path = np.zeros((n, MAX_PATH_CORNERS, 2))
+        # navmesh search: visits per agent of the search area's cells (the spawn region, or the map)
+        self.search_cells = np.zeros((0, 2))  # walkable cell centres of this match's search area
+        self.search_visits = np.zeros((n, 0), dtype=np.int64)
+        self._search_origin, self._search_shape = (0.0, 0.0), (0, 0)
         self.navmesh = Navmesh.for_map(arena_map) if config.nsrl.navmesh else None
         self.terminated = False
         self.truncated = False
@@ -1322,6 +1327,7 @@ class ArenaCore:
         p[P_RELOAD_BELOW] = rf.reload_below_fraction
         p[P_STEP_WALK], p[P_STEP_RUN], p[P_STEP_SPRINT] = cb.footsteps_walk_m, cb.footsteps_run_m, cb.footsteps_sprint_m
         p[P_STEP_CROUCH_F], p[P_STEP_PRONE_F] = cb.footsteps_crouch_factor, cb.footsteps_prone_factor
+        p[P_SEARCH] = float(ns.navmesh_search)
         return p
 
     # -- episode ---------------------------------------------------------------
@@ -1381,6 +1387,7 @@ class ArenaCore:
         self.terminated = self.truncated = False
         self.reward_terms[:] = 0.0
         self.n_shots[:] = 0
+        self._start_search(region)
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
 
@@ -1449,6 +1456,8 @@ class ArenaCore:
             self._navmesh_decisions(actions)
         died = step_kernel(st, self.world, actions, self.params, m.top, m.ground, m.blocked, cs, rand,
                            self.shots, self.n_shots, self.jitter, self.nav_path)
+        if self.search_cells.shape[0]:
+            self._mark_visited()
         if self.intel_ping_s > 0:
             self._intel_ping()
         self.prev_action[:] = actions
@@ -1502,6 +1511,55 @@ class ArenaCore:
             st[a, S_HEARD_X], st[a, S_HEARD_Y], st[a, S_HEARD_Z] = st[b, S_X], st[b, S_Y], st[b, S_Z]
             st[a, S_HEARD_T] = t
 
+    def _start_search(self, region: int) -> None:
+        """The search area's walkable cell centres (``nsrl.search_cell_m`` apart), none visited yet."""
+        if self.navmesh is None or not self.config.nsrl.navmesh_search:
+            return
+        if self.config.spawn_area == "map":
+            x0, y0, x1, y1 = 0.0, 0.0, self.map.width, self.map.height
+        else:
+            x0, y0, x1, y1 = self.regions[region]
+        c = self.config.nsrl.search_cell_m
+        nx, ny = max(1, int((x1 - x0) // c)), max(1, int((y1 - y0) // c))
+        key = (x0, y0, nx, ny)
+        if getattr(self, "_search_key", None) != key:  # the same region as the last match: reuse its cells
+            xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+            ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+            gx, gy = np.meshgrid(xs, ys)
+            centres = np.stack([gx.ravel(), gy.ravel()], axis=1)
+            walkable = np.array([not _blocked_at(self.map.blocked, self.cell_size, x, y) for x, y in centres], bool)
+            self._search_all = centres
+            self.search_cells = centres[walkable]
+            self._search_index = np.full(nx * ny, -1, np.int64)
+            self._search_index[walkable] = np.arange(int(walkable.sum()))
+            self._search_key = key
+        self._search_origin, self._search_shape = (x0, y0), (nx, ny)
+        self._search_size = ((x1 - x0) / nx, (y1 - y0) / ny)
+        self.search_visits = np.zeros((NUM_AGENTS, self.search_cells.shape[0]), dtype=np.int64)
+
+    def _mark_visited(self) -> None:
+        """Each agent has visited the cell it stands in and the eight round it (it saw them on the way)."""
+        (x0, y0), (nx, ny), (w, h) = self._search_origin, self._search_shape, self._search_size
+        for a in range(NUM_AGENTS):
+            i, j = int((self.state[a, S_X] - x0) // w), int((self.state[a, S_Y] - y0) // h)
+            for jj in range(max(j - 1, 0), min(j + 2, ny)):
+                for ii in range(max(i - 1, 0), min(i + 2, nx)):
+                    k = self._search_index[jj * nx + ii]
+                    if k >= 0:
+                        self.search_visits[a, k] += 1
+
+    def _search_goal(self, a: int):
+        """Where agent a searches for an opponent it knows nothing of: the nearest of the search area's
+        least visited cells (both combatants spawn in the same region, so the search covers it)."""
+        if not self.search_cells.shape[0]:
+            return None
+        visits = self.search_visits[a]
+        candidates = np.flatnonzero(visits == visits.min())
+        d = np.hypot(self.search_cells[candidates, 0] - self.state[a, S_X],
+                     self.search_cells[candidates, 1] - self.state[a, S_Y])
+        x, y = self.search_cells[candidates[int(np.argmin(d))]]
+        return x, y
+
     def _navmesh_goal(self, a: int, request: int):
         st = self.state
         if request == sp.PATH_NAVMESH_COVER:
@@ -1510,7 +1568,7 @@ class ArenaCore:
             return st[1 - a, S_X], st[1 - a, S_Y]
         # the newer of the last seen and the last heard position
         if st[a, S_SEEN_T] <= NEVER / 2 and st[a, S_HEARD_T] <= NEVER / 2:
-            return None
+            return self._search_goal(a) if self.config.nsrl.navmesh_search else None
         if st[a, S_SEEN_T] >= st[a, S_HEARD_T]:
             return st[a, S_SEEN_X], st[a, S_SEEN_Y]
         return st[a, S_HEARD_X], st[a, S_HEARD_Y]

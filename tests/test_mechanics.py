@@ -47,7 +47,7 @@ def random_play(matches: int, seed: int = 0):
 
 def test_a_random_policy_can_fire_and_points_near_a_visible_target():
     # An untrained policy picks about uniformly among the legal values of each head (random_legal_actions).
-    fire_share, on_target_share, visible_steps = random_play(matches=60)
+    fire_share, on_target_share, visible_steps = random_play(matches=100)
     assert fire_share >= 0.6
     assert visible_steps > 200
     assert on_target_share >= 0.2
@@ -102,18 +102,16 @@ def test_sprint_carries_further_than_a_run_and_a_crouched_walk_is_near_silent():
 
 def test_heard_footsteps_feed_the_navmesh_target():
     env = parallel_env(**SMALL)
-    obs, _ = env.reset(seed=3, options={"spawn_distance": (30.0, 40.0)})
+    env.reset(seed=3, options={"spawn_distance": (20.0, 25.0)})
     st = env.core.state
     assert st[1, sim.S_SEEN_T] < sim.NEVER / 2 and st[1, sim.S_HEARD_T] < sim.NEVER / 2
     sprint = act(move_type=sp.MOVE_SPRINT, motion=0)
     for _ in range(10):
-        obs, *_ = env.step({"player_0": sprint, "player_1": act()})
-    assert st[1, sim.S_HEARD_T] > sim.NEVER / 2
-    step_ = env.core.step_count
-    while env.core.step_count % env.config.nsrl.navmesh_slice_steps:
-        obs, *_ = env.step({"player_0": act(), "player_1": act()})
-    masks = sp.split_masks(obs["player_1"]["head_masks"])
-    assert masks["path_type"][sp.PATH_NAVMESH_TARGET] or env.core.step_count == step_
+        env.step({"player_0": sprint, "player_1": act()})
+    assert st[1, sim.S_HEARD_T] > sim.NEVER / 2 and st[1, sim.S_SEEN_T] < sim.NEVER / 2
+    goal = env.core._navmesh_goal(1, sp.PATH_NAVMESH_TARGET)
+    assert goal == (st[1, sim.S_HEARD_X], st[1, sim.S_HEARD_Y])
+    assert math.dist(goal, st[0, :2]) <= env.config.rifle.hearing_error * 40.0 + 1.0
 
 
 def test_intel_pings_reveal_the_opponent_every_period_and_only_then():
@@ -177,3 +175,32 @@ def test_aim_shaping_pays_for_turning_toward_a_visible_target_only():
     step(env, act(gun_yaw=right))  # onto the target
     _, rewards, *_, infos = step(env, act(gun_yaw=right))  # past it now: turning away
     assert infos["player_0"]["reward_terms"][sim.R_AIM] < 0
+
+
+def test_navmesh_target_searches_the_spawn_region_when_nothing_is_known():
+    env = parallel_env(**{**SMALL, "max_steps": 2000})
+    env.reset(seed=2, options={"region": 5})
+    core = env.core
+    x0, y0, x1, y1 = core.regions[5]
+    search = act(path_type=sp.PATH_NAVMESH_TARGET, move_type=sp.MOVE_RUN)
+    for _ in range(600):
+        obs, *_ = env.step({"player_0": search, "player_1": act()})
+        if not env.agents:
+            break
+        st = core.state
+        if st[0, sim.S_SEEN_T] > sim.NEVER / 2 or st[0, sim.S_HEARD_T] > sim.NEVER / 2:
+            break  # found (or heard): the search is over
+        assert x0 - 1.0 <= st[0, sim.S_X] <= x1 + 1.0 and y0 - 1.0 <= st[0, sim.S_Y] <= y1 + 1.0
+    visited = (core.search_visits[0] > 0).mean()
+    found = core.state[0, sim.S_SEEN_T] > sim.NEVER / 2
+    assert found or visited >= 0.6, visited  # it covers most of the region, or it finds the opponent first
+
+
+def test_without_navmesh_search_navmesh_target_waits_for_a_known_position():
+    env = parallel_env(**SMALL, nsrl={"navmesh_search": False})
+    obs, _ = env.reset(seed=2)
+    masks = sp.split_masks(obs["player_0"]["head_masks"])
+    assert not masks["path_type"][sp.PATH_NAVMESH_TARGET]
+    env = parallel_env(**SMALL)
+    obs, _ = env.reset(seed=2)
+    assert sp.split_masks(obs["player_0"]["head_masks"])["path_type"][sp.PATH_NAVMESH_TARGET]

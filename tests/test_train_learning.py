@@ -97,3 +97,27 @@ def test_async_learns_no_worse_than_sync_in_the_same_wall_clock_time(tmp_path):
     se = math.sqrt(sync.win_rate * (1 - sync.win_rate) / sync.matches
                    + asynchronous.win_rate * (1 - asynchronous.win_rate) / asynchronous.matches)
     assert asynchronous.win_rate >= sync.win_rate - 2 * max(se, 0.02), results
+
+
+@pytest.mark.slow
+def test_five_minutes_of_quickstart_beat_bt_static_at_80_percent(tmp_path):
+    """The default first run (+experiment=quickstart: the curriculum from a still, pinged target onward)
+    trained for 5 minutes on this machine beats bt_static in 80% of 96 evaluation matches in its own
+    arena, without the curriculum's help (benchmarks/learning.py measures the same at any budget)."""
+    import os
+    import subprocess
+    import sys
+
+    from envs.config import make_config
+    from league.evaluate import run_config
+
+    root = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, "-m", "league.run", "+experiment=quickstart", "time_limit_minutes=5",
+                    f"hydra.run.dir={tmp_path}", "logger.progress_bar=false", "logger.tensorboard=false"],
+                   cwd=root, check=True, timeout=900, env={**os.environ, "OMP_NUM_THREADS": "1"},
+                   stdout=subprocess.DEVNULL)
+    config = run_config(tmp_path)
+    torch.set_num_threads(1)
+    result = evaluate(_trained(config, tmp_path), make_config(config.env), OpponentEntry(kind="bt", name="bt_static"),
+                      96, lanes=16, seed=10_000, opponent_nsrl=config.league.opponent_nsrl)
+    assert result.win_rate >= 0.8, result

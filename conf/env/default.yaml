@@ -37,6 +37,8 @@ nsrl:
   navmesh_slice_steps: 10     # navmesh requests honoured every 10 decisions (1 s)
   navmesh_time_limit_s: 30.0
   navmesh_true_target: false  # path to the true position instead of the last known one
+  navmesh_search: true        # with nothing known, navmesh_target walks to the least visited part of the region
+  search_cell_m: 10.0
   confidence_angle_deg: 1.527525442212927  # arctan(40/1500), the paper's baseline angle
   burst_gap_s: 0.25
   engage_angle_deg: 15.0      # the rule takes a shot only when the barrel points this close to the target

@@ -9,3 +9,5 @@ defaults:
   - override /algo: fast
   - override /scale: short
 experiment: quickstart
+env:
+  max_steps: 600   # 60-second bouts: time to search for a silent opponent on the small arena

@@ -19,8 +19,11 @@ curriculum:
   # spawn_distance: [min, max] metres between the spawns (null: the arena's); intel_ping_s: both
   # sides learn where the other stands every this many seconds (0: never); reaction_s and
   # aim_error_deg override the BT level's own (conf/bt/)
-  - {opponent: bt_static, spawn_distance: [10.0, 30.0], intel_ping_s: 1.0, penalty_scale: 0.0}
-  - {opponent: bt_static, spawn_distance: [20.0, 60.0], intel_ping_s: 3.0, penalty_scale: 0.0}
+  - {opponent: bt_static, spawn_distance: [10.0, 30.0], intel_ping_s: 2.0, penalty_scale: 0.0}
+  - {opponent: bt_static, spawn_distance: [10.0, 30.0], intel_ping_s: 0.0, penalty_scale: 0.0}
+  - {opponent: bt_static, spawn_distance: [20.0, 60.0], intel_ping_s: 10.0, penalty_scale: 0.0}
+  - {opponent: bt_static, spawn_distance: [20.0, 60.0], intel_ping_s: 0.0, penalty_scale: 0.0}
+  - {opponent: bt_static, intel_ping_s: 10.0, penalty_scale: 0.0}
   - {opponent: bt_static, penalty_scale: 0.25, floor: true}
   - {opponent: bt_easy, reaction_s: 2.0, aim_error_deg: 4.0, penalty_scale: 0.5}
   - {opponent: bt_easy, reaction_s: 1.2, aim_error_deg: 2.0, penalty_scale: 0.5}

@@ -45,9 +45,10 @@ class Evaluation:
 
 @torch.no_grad()
 def evaluate(policy: Policy, arena: ArenaConfig, opponent: OpponentEntry, matches: int, lanes: int = 16,
-             seed: int = 0, greedy: bool = False) -> Evaluation:
-    """Play ``matches`` matches of ``policy`` (seat 0, both spawn slots in turn) against ``opponent``."""
-    league = LeagueConfig(opponents=[opponent])
+             seed: int = 0, greedy: bool = False, opponent_nsrl: bool = True) -> Evaluation:
+    """Play ``matches`` matches of ``policy`` (seat 0, both spawn slots in turn) against ``opponent``;
+    ``opponent_nsrl`` as ``league.opponent_nsrl`` (false: the arena's NSRL rules are the policy's only)."""
+    league = LeagueConfig(opponents=[opponent], opponent_nsrl=opponent_nsrl)
     lanes = min(lanes, matches)
     env = make_match_env(arena, lanes, league, policy.config, seed=seed)
     quota = np.full(lanes, matches // lanes) + (np.arange(lanes) < matches % lanes)

@@ -179,7 +179,6 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             counters.updates += 1
             counters.samples += stats.samples
             counters.matches += len(matches)
-            counters.seconds += learned - start
             speed = Speed(collect=frames / (collected - start), learn=frames / (learned - collected),
                           total=frames / (learned - start))
             training_log.update(counters.frames, counters.updates, stats, speed, matches)
@@ -189,6 +188,7 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             if on_matches is not None:
                 for tag, value in (on_matches(matches) or {}).items():
                     training_log.scalar(tag, value, counters.frames)
+            counters.seconds += time.perf_counter() - start  # the league's hooks (evaluation rounds) included
             if time.monotonic() - last_save_time >= config.logger.checkpoint_seconds:
                 training_log.flush()
                 save_checkpoint(checkpoints, run.state_dict(), counters.updates, config.logger.keep_checkpoints)
