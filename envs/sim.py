@@ -1467,6 +1467,11 @@ class ArenaCore:
             return  # the common case: nothing runs and no request counts now
         t = self.world[W_TIME]
         for a in range(NUM_AGENTS):
+            if st[a, S_NSRL] == 0:
+                # the rules do not apply to this agent: its path_type values are masked, and a masked value
+                # sent anyway must not start a path (as the shooting rule checks S_NSRL too)
+                st[a, S_NAV_RUNNING] = 0.0
+                continue
             if st[a, S_NAV_RUNNING] > 0:
                 moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
                 st[a, S_NAV_STALL] = 0.0 if moved else st[a, S_NAV_STALL] + 1

@@ -182,8 +182,9 @@ def test_an_agent_ordered_to_navmesh_to_a_far_target_arrives():
         ix, iy = m.cell_of(x, y)
         assert not m.blocked[iy, ix]
     end = env.core.state[0, [sim.S_X, sim.S_Y]]
-    # it stops where it was sent, or earlier when the enemy comes into sight
-    arrived = np.hypot(*(end - goal)) < 1.0
+    # it stops where it was sent (the opponent stands there: bodies keep BODY_SEPARATION apart), or earlier
+    # when the enemy comes into sight
+    arrived = np.hypot(*(end - goal)) < sim.BODY_SEPARATION + 0.5
     assert arrived or env.core.state[0, sim.S_VISIBLE] == 1.0
     assert travelled > 0.5 * start_distance
 
@@ -231,3 +232,19 @@ def test_a_path_that_makes_no_progress_ends_after_a_second():
         if st[0, sim.S_NAV_RUNNING] == 0:
             break
     assert st[0, sim.S_NAV_RUNNING] == 0 and i <= 3 + sim.NAV_STALL_STEPS
+
+
+def test_an_agent_outside_nsrl_agents_cannot_start_a_path_by_sending_the_masked_value():
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]), nsrl={"navmesh_true_target": True})
+    env.reset(seed=0, options={"spawn": [(40.0, 40.0), (60.0, 40.0)], "nsrl_agents": ["player_0"]})
+    for _ in range(10):  # to the next time slice
+        step(env)
+    masks = sp.split_masks(env.core.masks[1])["path_type"]
+    assert masks.tolist() == [True, False, False, False]
+    step(env, act(), act(path_type=sp.PATH_NAVMESH_TARGET))
+    assert env.core.state[1, sim.S_NAV_RUNNING] == 0.0
+    # the agent the rules apply to may
+    for _ in range(9):
+        step(env)
+    step(env, act(path_type=sp.PATH_NAVMESH_TARGET), act(path_type=sp.PATH_NAVMESH_TARGET))
+    assert env.core.state[0, sim.S_NAV_RUNNING] == 1.0 and env.core.state[1, sim.S_NAV_RUNNING] == 0.0
