@@ -525,9 +525,11 @@ def load_map(path: str | os.PathLike) -> ArenaMap:
     expected; a missing file raises FileNotFoundError as usual.
     """
     source = os.fspath(path)
+    if os.path.isdir(source):
+        raise MapFileError(source, None, "is a directory, expected an .npz map file")
     try:
         archive = np.load(source, allow_pickle=False)
-    except (FileNotFoundError, IsADirectoryError, PermissionError):
+    except (FileNotFoundError, PermissionError):
         raise
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
         raise MapFileError(source, None, f"is not an .npz map archive ({e})") from None

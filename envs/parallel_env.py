@@ -95,8 +95,14 @@ class ArenaParallelEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self._np_random = np.random.default_rng(seed)
+        # Everything is checked before anything changes: a reset that raises leaves the running episode, the
+        # random generator and ``agents`` exactly as they were.
+        if seed is not None and not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+                                     and seed >= 0):
+            raise ValueError(f"reset: seed={seed!r}, expected a non-negative integer or None")
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset: options={options!r}, expected a dict of option -> value "
+                             f"(known: {', '.join(RESET_OPTIONS)}) or None")
         options = dict(options or {})
         region = options.pop("region", self.config.region)
         spawn = options.pop("spawn", None)
@@ -121,19 +127,30 @@ class ArenaParallelEnv(ParallelEnv):
             raise ValueError(f"reset: intel_ping_s={intel_ping_s!r}, expected seconds >= 0 (0: never) or None")
         if not (_is_number(penalty_scale) and 0 <= penalty_scale <= 1):
             raise ValueError(f"reset: penalty_scale={penalty_scale!r}, expected a number in [0, 1]")
-        if isinstance(nsrl_agents, str) or not set(nsrl_agents) <= set(self.possible_agents):
+        if (isinstance(nsrl_agents, (str, bytes)) or not isinstance(nsrl_agents, (list, tuple, set, frozenset))
+                or not all(isinstance(a, str) for a in nsrl_agents)
+                or not set(nsrl_agents) <= set(self.possible_agents)):
             raise ValueError(f"reset: nsrl_agents={nsrl_agents!r}, expected a list of agents from "
                              f"{self.possible_agents} (those the config's NSRL rules apply to)")
-        if region is not None and not (isinstance(region, (int, np.integer)) and 0 <= region < 8):
-            raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 or None")
+        # a bool is an int to Python, but region=True is a mistake, not region 1
+        if region is not None and not (isinstance(region, (int, np.integer)) and not isinstance(region, (bool, np.bool_))
+                                       and 0 <= region < 8):
+            raise ValueError(f"reset: region={region!r}, expected a spawn region 0..7 (an integer) or None")
         if spawn is not None:
-            spawn = np.asarray(spawn, dtype=np.float64)
-            if spawn.shape not in ((NUM_AGENTS, 2), (NUM_AGENTS, 3)) or not np.isfinite(spawn).all():
-                raise ValueError(f"reset: spawn={spawn.tolist()!r}, expected two finite (x, y) points in metres, "
+            try:
+                points = np.asarray(spawn, dtype=np.float64)
+            except (TypeError, ValueError):
+                points = np.zeros(0)
+            if points.shape not in ((NUM_AGENTS, 2), (NUM_AGENTS, 3)) or not np.isfinite(points).all():
+                raise ValueError(f"reset: spawn={spawn!r}, expected two finite (x, y) points in metres, "
                                  f"or (x, y, yaw) with yaw in radians")
-        self.core.reset(self._np_random, None if region is None else int(region), spawn,
+            spawn = points
+        # a new seed's generator is adopted only once the core has reset with it
+        rng = np.random.default_rng(seed) if seed is not None else self._np_random
+        self.core.reset(rng, None if region is None else int(region), spawn,
                         nsrl=[a in nsrl_agents for a in self.possible_agents], spawn_distance=spawn_distance,
                         intel_ping_s=intel_ping_s, penalty_scale=float(penalty_scale))
+        self._np_random = rng
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
 
@@ -180,7 +197,11 @@ class ArenaParallelEnv(ParallelEnv):
         self._actions[:] = staged
 
     def _parse(self, agent: str, action: Any) -> np.ndarray:
-        arr = np.asarray(action)
+        try:
+            arr = np.asarray(action)
+        except (TypeError, ValueError) as e:  # a ragged list: numpy's message alone does not say whose
+            raise ValueError(f"{agent}: action {action!r} is not an array of {sp.NUM_HEADS} integers ({e}); "
+                             f"expected one value per head in order {', '.join(sp.HEAD_NAMES)}") from None
         if arr.shape != (sp.NUM_HEADS,):
             raise ValueError(f"{agent}: action has shape {arr.shape}, expected ({sp.NUM_HEADS},): one value per "
                              f"head in order {', '.join(sp.HEAD_NAMES)}")

@@ -1335,15 +1335,30 @@ class ArenaCore:
         For this match only (a curriculum's stage): ``spawn_distance`` (min, max) metres instead of the
         config's, ``intel_ping_s`` instead of ``config.intel_ping_s``, and ``penalty_scale`` times the
         weights of the human-like penalties (``HUMAN_LIKE_TERMS``)."""
+        # Everything that can fail comes first, and the generator's state is put back if it does: a reset
+        # that raises leaves the running episode and the random stream exactly as they were.
         if spawn is not None:
             for point in spawn:
                 if _blocked_at(self.map.blocked, self.cell_size, point[0], point[1]):
                     raise ValueError(f"reset: spawn point ({point[0]:g}, {point[1]:g}) is inside an obstacle or off "
                                      f"the walkable map")
+        spawn_distance = tuple(spawn_distance) if spawn_distance is not None else self.config.spawn_distance
+        saved = rng.bit_generator.state
+        try:
+            if region is None:
+                region = int(rng.integers(len(self.regions)))
+            yaws = rng.uniform(-math.pi, math.pi, NUM_AGENTS)
+            if spawn is None:
+                (x0, y0), (x1, y1) = self._spawn_pair(rng, region, spawn_distance)
+            else:
+                (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
+                if len(spawn[0]) == 3:
+                    yaws = np.array([spawn[0][2], spawn[1][2]])
+        except BaseException:
+            rng.bit_generator.state = saved
+            raise
         self.rng = rng
-        if region is None:
-            region = int(rng.integers(len(self.regions)))
-        self.spawn_distance = tuple(spawn_distance) if spawn_distance is not None else self.config.spawn_distance
+        self.spawn_distance = spawn_distance
         self.intel_ping_s = self.config.intel_ping_s if intel_ping_s is None else float(intel_ping_s)
         self.reward_weights = self.base_reward_weights.copy()
         self.reward_weights[list(HUMAN_LIKE_TERMS)] *= penalty_scale
@@ -1364,13 +1379,6 @@ class ArenaCore:
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER
-        yaws = rng.uniform(-math.pi, math.pi, NUM_AGENTS)
-        if spawn is None:
-            (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
-        else:
-            (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
-            if len(spawn[0]) == 3:
-                yaws = np.array([spawn[0][2], spawn[1][2]])
         for a, (x, y) in enumerate(((x0, y0), (x1, y1))):
             st[a, S_X], st[a, S_Y] = x, y
             st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)
@@ -1384,12 +1392,12 @@ class ArenaCore:
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
 
-    def _spawn_pair(self, rng: np.random.Generator, region: int):
+    def _spawn_pair(self, rng: np.random.Generator, region: int, spawn_distance):
         if self.config.spawn_area == "map":
             x0r, y0r, x1r, y1r = 0.0, 0.0, self.map.width, self.map.height
         else:
             x0r, y0r, x1r, y1r = self.regions[region]
-        lo, hi = self.spawn_distance
+        lo, hi = spawn_distance
         m, cs = self.map, self.cell_size
         for _ in range(4000):
             xa, ya = rng.uniform(x0r, x1r), rng.uniform(y0r, y1r)

@@ -92,3 +92,56 @@ def test_bad_reset_options_are_rejected():
         env.reset(seed=0, options={"regoin": 1})
     with pytest.raises(ValueError, match="inside an obstacle or off the walkable map"):
         env.reset(seed=0, options={"spawn": [(-5.0, 1.0), (20.0, 20.0)]})
+
+
+BAD_RESETS = {
+    "spawn off the map": (dict(seed=7, options={"spawn": [(-50.0, 10.0), (20.0, 20.0)]}),
+                          "inside an obstacle or off the walkable map"),
+    "no spawn pair that far apart": (dict(seed=7, options={"spawn_distance": (500.0, 600.0)}), "no spawn pair"),
+    "nsrl_agents None": (dict(options={"nsrl_agents": None}), "nsrl_agents=None, expected a list of agents"),
+    "nsrl_agents a number": (dict(options={"nsrl_agents": 5}), "nsrl_agents=5, expected a list of agents"),
+    "options a list": (dict(options=[1, 2]), r"options=\[1, 2\], expected a dict"),
+    "seed a string": (dict(seed="abc"), "seed='abc', expected a non-negative integer or None"),
+    "seed fractional": (dict(seed=1.5), "seed=1.5, expected a non-negative integer"),
+    "seed negative": (dict(seed=-1), "seed=-1, expected a non-negative integer"),
+    "region True": (dict(options={"region": True}), "region=True, expected a spawn region 0..7"),
+    "spawn of strings": (dict(options={"spawn": [("a", "b"), (1, 2)]}), "spawn=.*expected two finite"),
+}
+
+
+@pytest.mark.parametrize("kwargs,message", BAD_RESETS.values(), ids=BAD_RESETS.keys())
+def test_a_failed_reset_leaves_the_episode_the_rng_and_the_agents_as_they_were(kwargs, message):
+    env = parallel_env(**SMALL)
+    twin = parallel_env(**SMALL)
+    for e in (env, twin):
+        e.reset(seed=3)
+        for _ in range(3):
+            e.step({"player_0": GOOD, "player_1": GOOD})
+    before = snapshot(env)
+    with pytest.raises(ValueError if "no spawn pair" not in message else RuntimeError, match=message):
+        env.reset(**kwargs)
+    after = snapshot(env)
+    assert all(np.array_equal(x, y) for x, y in zip(before, after))
+    assert env.agents == twin.agents
+    # the episode goes on as if nothing had happened, drawing the same random numbers
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        acts = {a: rng.integers(0, sp.HEAD_SIZES) for a in env.agents}
+        a, ra, *_ = env.step(acts)
+        b, rb, *_ = twin.step(acts)
+        assert ra == rb
+        assert all(np.array_equal(a[k][key], b[k][key]) for k in a for key in a[k])
+    # and the next reset without a seed draws what the twin's draws
+    assert np.array_equal(env.reset()[0]["player_0"]["basic"], twin.reset()[0]["player_0"]["basic"])
+
+
+def test_a_ragged_action_list_names_the_agent():
+    env = parallel_env(**SMALL)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="player_1: action .* is not an array of 9 integers"):
+        env.step({"player_0": GOOD, "player_1": [[1, 2], [3], 0, 0, 0, 0, 0, 0, 0]})
+
+
+def test_a_directory_as_map_file_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="is a directory, expected an .npz map file"):
+        parallel_env(map_file=str(tmp_path))
