@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from typing import Any, Optional
 
 
+MAX_OBSTACLE_DENSITY = 10.0
+
+
 @dataclass
 class RewardWeights:
     """Weight of every reward term; each weighted term is reported apart in ``info``."""
@@ -137,7 +140,9 @@ class ArenaConfig:
         w, h = self.map_size
         need(len(self.map_size) == 2 and w > 0 and h > 0 and math.isfinite(w * h), "map_size",
              "two positive sizes in metres (x, y)")
-        need(self.obstacle_density >= 0, "obstacle_density", ">= 0")
+        # the generator's work grows with the density; 10x the default already fills the map wall to wall
+        need(0 <= self.obstacle_density <= MAX_OBSTACLE_DENSITY, "obstacle_density", f"in [0, {MAX_OBSTACLE_DENSITY:g}]")
+        need(self.map_seed >= 0, "map_seed", ">= 0")
         need(self.max_steps >= 1, "max_steps", ">= 1")
         need(self.decision_hz > 0, "decision_hz", "> 0")
         need(1 <= self.physics_substeps <= 64, "physics_substeps", "1..64")
@@ -162,6 +167,26 @@ class ArenaConfig:
         need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,
              "rifle.rounds_per_minute", "at most one round per physics sub-step")
         need(self.combatant.max_health > 0, "combatant.max_health", "> 0")
+        cb, rf = self.combatant, self.rifle
+        for key in ("damage_head", "damage_torso", "damage_legs"):
+            need(getattr(cb, key) >= 0, f"combatant.{key}", ">= 0 health points")
+        # the observation divides by sprint_speed, the air time by jump_speed / gravity, the view by pitch_limit
+        for key in ("walk_speed", "run_speed", "sprint_speed", "jump_speed", "gravity"):
+            need(getattr(cb, key) > 0, f"combatant.{key}", "> 0" + (" m/s^2" if key == "gravity" else " m/s"))
+        for key in ("crouch_speed_factor", "prone_speed_factor", "ads_speed_factor"):
+            need(0 < getattr(cb, key) <= 1, f"combatant.{key}", "in (0, 1]")
+        need(0 < cb.pitch_limit_deg < 90, "combatant.pitch_limit_deg", "in (0, 90) degrees")
+        need(rf.reserve >= 0, "rifle.reserve", ">= 0 rounds")
+        # a reload of 0 s would never start (the magazine would never refill)
+        need(rf.reload_seconds > 0, "rifle.reload_seconds", "> 0 seconds")
+        need(rf.range > 0, "rifle.range", "> 0 metres")
+        for key in ("spread_deg", "spread_per_speed_deg", "spread_airborne_deg", "recoil_pitch_deg", "recoil_yaw_deg"):
+            need(0 <= getattr(rf, key) < 45, f"rifle.{key}", "in [0, 45) degrees")
+        for key in ("spread_crouch_factor", "spread_prone_factor", "spread_ads_factor"):
+            need(0 <= getattr(rf, key) <= 1, f"rifle.{key}", "in [0, 1]")
+        need(rf.recoil_recovery_per_s >= 0, "rifle.recoil_recovery_per_s", ">= 0 per second")
+        need(rf.hearing_radius >= 0, "rifle.hearing_radius", ">= 0 metres")
+        need(0 <= rf.hearing_error <= 1, "rifle.hearing_error", "in [0, 1] (a fraction of the distance)")
         need(self.nsrl.navmesh_slice_steps >= 1, "nsrl.navmesh_slice_steps", ">= 1")
         need(self.nsrl.navmesh_time_limit_s > 0, "nsrl.navmesh_time_limit_s", "> 0")
         need(0 < self.nsrl.confidence_angle_deg < 45, "nsrl.confidence_angle_deg", "in (0, 45) degrees")

@@ -145,3 +145,62 @@ def test_a_ragged_action_list_names_the_agent():
 def test_a_directory_as_map_file_is_a_value_error(tmp_path):
     with pytest.raises(ValueError, match="is a directory, expected an .npz map file"):
         parallel_env(map_file=str(tmp_path))
+
+
+# One value per numeric key that would break the game, and what the error says is expected.
+BAD_VALUES = {
+    "obstacle_density": (200.0, r"in \[0, 10\]"), "max_steps": (0, ">= 1"), "decision_hz": (0.0, "> 0"),
+    "physics_substeps": (0, "1..64"), "view_fov_deg": (0.0, r"in \(0, 180\)"),
+    "depth_vfov_deg": (180.0, r"in \(0, 180\)"), "view_range": (0.0, "> 0"), "depth_range": (-1.0, "> 0"),
+    "lidar_range": (0.0, "> 0"), "intel_ping_s": (-1.0, ">= 0"), "map_seed": (-1, ">= 0"), "region": (8, "None or a spawn region 0..7"),
+    "map_size": ((0.0, 10.0), "two positive sizes"), "spawn_distance": ((0.0, 10.0), r"\(min, max\) metres"),
+    "combatant.max_health": (0.0, "> 0"), "combatant.damage_head": (-1.0, ">= 0"),
+    "combatant.damage_torso": (-1.0, ">= 0"), "combatant.damage_legs": (-1.0, ">= 0"),
+    "combatant.walk_speed": (-1.0, "> 0"), "combatant.run_speed": (0.0, "> 0"),
+    "combatant.sprint_speed": (0.0, "> 0"), "combatant.jump_speed": (0.0, "> 0"),
+    "combatant.gravity": (0.0, "> 0"), "combatant.pitch_limit_deg": (0.0, r"in \(0, 90\)"),
+    "combatant.crouch_speed_factor": (0.0, r"in \(0, 1\]"), "combatant.prone_speed_factor": (-0.5, r"in \(0, 1\]"),
+    "combatant.ads_speed_factor": (2.0, r"in \(0, 1\]"),
+    "combatant.footsteps_walk_m": (-1.0, ">= 0"), "combatant.footsteps_run_m": (-1.0, ">= 0"),
+    "combatant.footsteps_sprint_m": (-1.0, ">= 0"), "combatant.footsteps_crouch_factor": (-1.0, ">= 0"),
+    "combatant.footsteps_prone_factor": (-1.0, ">= 0"),
+    "rifle.magazine": (0, ">= 1"), "rifle.reserve": (-1, ">= 0"), "rifle.rounds_per_minute": (0.0, "> 0"),
+    "rifle.reload_seconds": (0.0, "> 0"), "rifle.reload_below_fraction": (1.5, r"in \[0, 1\]"),
+    "rifle.range": (-5.0, "> 0"), "rifle.spread_deg": (-1.0, r"in \[0, 45\)"),
+    "rifle.spread_per_speed_deg": (-1.0, r"in \[0, 45\)"), "rifle.spread_airborne_deg": (90.0, r"in \[0, 45\)"),
+    "rifle.spread_crouch_factor": (-0.1, r"in \[0, 1\]"), "rifle.spread_prone_factor": (1.5, r"in \[0, 1\]"),
+    "rifle.spread_ads_factor": (-1.0, r"in \[0, 1\]"), "rifle.recoil_pitch_deg": (-1.0, r"in \[0, 45\)"),
+    "rifle.recoil_yaw_deg": (-1.0, r"in \[0, 45\)"), "rifle.recoil_recovery_per_s": (-1.0, ">= 0"),
+    "rifle.hearing_radius": (-1.0, ">= 0"), "rifle.hearing_error": (-0.1, r"in \[0, 1\]"),
+    "nsrl.navmesh_slice_steps": (0, ">= 1"), "nsrl.navmesh_time_limit_s": (0.0, "> 0"),
+    "nsrl.confidence_angle_deg": (0.0, r"in \(0, 45\)"), "nsrl.burst_gap_s": (-1.0, ">= 0"),
+    "nsrl.engage_angle_deg": (0.0, r"in \(0, 180\]"),
+}
+
+
+def _nested(key, value):
+    head, _, rest = key.partition(".")
+    return {head: value} if not rest else {head: {rest: value}}
+
+
+@pytest.mark.parametrize("key", list(BAD_VALUES))
+def test_every_numeric_config_key_has_a_range_check(key):
+    value, expected = BAD_VALUES[key]
+    with pytest.raises(ValueError, match=rf"{key}=.*, expected {expected}"):
+        make_config(**_nested(key, value))
+
+
+def test_the_table_of_bad_values_covers_every_numeric_key():
+    import dataclasses
+    from envs.config import ArenaConfig
+
+    def numeric_keys(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                if f.name != "rewards":  # any finite weight is a valid reward design
+                    yield from numeric_keys(value, f"{f.name}.")
+            elif "int" in str(f.type) or "float" in str(f.type):
+                yield prefix + f.name
+
+    assert sorted(numeric_keys(ArenaConfig())) == sorted(BAD_VALUES)
