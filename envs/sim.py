@@ -883,8 +883,9 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
         if prev_d > 0:
             O[O_DIST_CHANGE] = (dist - prev_d) / 5.0
         O[O_MOVING] = 1.0 if speed_b > 0.5 else 0.0
-        cdx, cdy = math.cos(pitch) * math.cos(yaw + st[a, S_RECOIL_YAW]), math.cos(pitch) * math.sin(yaw + st[a, S_RECOIL_YAW])
-        cdz = math.sin(pitch + st[a, S_RECOIL_PITCH])
+        # the barrel as it points now, recoil and all, in every component (a shot leaves along it)
+        bp, by_ = pitch + st[a, S_RECOIL_PITCH], yaw + st[a, S_RECOIL_YAW]
+        cdx, cdy, cdz = math.cos(bp) * math.cos(by_), math.cos(bp) * math.sin(by_), math.sin(bp)
         tb, kb = ray_body(parts, ex, ey, ez, cdx, cdy, cdz)
         if kb >= 0 and st[a, S_PART_VIS0 + kb] > 0:
             crosshair = 1.0

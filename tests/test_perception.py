@@ -106,3 +106,31 @@ def test_last_seen_position_is_remembered_after_the_opponent_hides():
     assert opp[sp.OPPONENT.offset("visible")] == 0.0 and opp[sp.OPPONENT.offset("seen_ever")] == 1.0
     seen = opp[sp.OPPONENT.slice("last_seen_world")]
     assert seen == pytest.approx([2 * 60 / 100 - 1, 2 * 60 / 80 - 1], abs=1e-5)
+
+
+def _brute_force_body_hit(parts, origin, direction, reach=20.0, step=0.005):
+    """March 5 mm steps along the ray; the first body part (a vertical cylinder) a point falls inside."""
+    for t in np.arange(0.0, reach, step):
+        p = origin + t * direction
+        for k in range(3):
+            cx, cy, z0, z1, r = parts[k]
+            if (p[0] - cx) ** 2 + (p[1] - cy) ** 2 <= r * r and z0 <= p[2] <= z1:
+                return k
+    return -1
+
+
+@pytest.mark.parametrize("pitch_deg,recoil_deg", [(-60.0, 20.0), (-20.0, -20.0), (-50.0, 15.0), (-30.0, 0.0)])
+def test_target_in_crosshair_follows_the_barrel_with_its_recoil(pitch_deg, recoil_deg):
+    env = scenario(flat_map())
+    env.core.place(0, 40.0, 40.0, yaw=0.0)
+    env.core.place(1, 42.0, 40.0, yaw=math.pi)
+    st = env.core.state
+    st[0, sim.S_PITCH], st[0, sim.S_RECOIL_PITCH] = math.radians(pitch_deg), math.radians(recoil_deg)
+    env.core._observe()
+    barrel = math.radians(pitch_deg + recoil_deg)
+    direction = np.array([math.cos(barrel), 0.0, math.sin(barrel)])
+    parts = np.empty((3, 5))
+    sim.body_parts(st, 1, parts)
+    k = _brute_force_body_hit(parts, np.array(sim.eye_position(st, 0)), direction)
+    expected = 1.0 if k >= 0 and st[0, sim.S_PART_VIS0 + k] > 0 else 0.0
+    assert env.core.opponent[0, sp.OPPONENT.offset("target_in_crosshair")] == expected
