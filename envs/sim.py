@@ -224,6 +224,45 @@ def body_parts(st, b, out):
         out[k, 4] = PARTS[p, k, 2]
 
 
+PART_POINTS = 5  # surface points per body part that visibility traces to
+
+
+@njit(cache=True)
+def part_point(parts, k, ex, ey, i):
+    """Surface point i (0..PART_POINTS-1) of body part k as seen from an eye at (ex, ey): the near face at mid
+    height, the left and right silhouette at mid height, and the near rim of the top and of the bottom.
+    Tracing only the centre missed a part that showed an edge round cover; visibility and the spawn check
+    trace to these same points, so "hidden" at spawn and "not visible" in the observation agree."""
+    cx, cy, z0, z1, r = parts[k, 0], parts[k, 1], parts[k, 2], parts[k, 3], parts[k, 4]
+    ux, uy = ex - cx, ey - cy
+    n = math.sqrt(ux * ux + uy * uy)
+    if n < 1e-6:
+        ux, uy = 1.0, 0.0
+    else:
+        ux, uy = ux / n, uy / n
+    zm = 0.5 * (z0 + z1)
+    if i == 0:
+        return cx + ux * r, cy + uy * r, zm
+    if i == 1:
+        return cx - uy * r, cy + ux * r, zm
+    if i == 2:
+        return cx + uy * r, cy - ux * r, zm
+    if i == 3:
+        return cx + ux * r, cy + uy * r, z1
+    # 5 cm up: the legs' bottom is on the ground, which the height grid may hold a little higher
+    return cx + ux * r, cy + uy * r, z0 + 0.05
+
+
+@njit(cache=True)
+def part_in_sight(top, cs, ex, ey, ez, parts, k):
+    """Some surface point of body part k is in line of sight from the eye."""
+    for i in range(PART_POINTS):
+        px, py, pz = part_point(parts, k, ex, ey, i)
+        if line_of_sight(top, cs, ex, ey, ez, px, py, pz):
+            return True
+    return False
+
+
 @njit(cache=True)
 def ray_body(parts, ox, oy, oz, dx, dy, dz):
     """First body part a 3-D unit ray hits: (distance, part) or (inf, -1).
@@ -723,7 +762,7 @@ def perceive_kernel(st, world, prm, top, cs, track):
         for k in range(3):
             seen = False
             if in_fov and dist <= prm[P_VIEW_RANGE] and st[b, S_ALIVE] > 0:
-                seen = line_of_sight(top, cs, ex, ey, ez, parts[k, 0], parts[k, 1], 0.5 * (parts[k, 2] + parts[k, 3]))
+                seen = part_in_sight(top, cs, ex, ey, ez, parts, k)
             st[a, S_PART_VIS0 + k] = 1.0 if seen else 0.0
             vis = vis or seen
         st[a, S_VISIBLE] = 1.0 if vis else 0.0
@@ -1417,16 +1456,18 @@ class ArenaCore:
             f"smaller than spawn_distance")
 
     def _mutually_hidden(self, xa, ya, xb, yb) -> bool:
-        """No standing eye sees any standing body part of the other."""
+        """No standing eye sees any surface point (``part_point``) of a standing body part of the other:
+        the points the observation's "visible" traces to."""
         m, cs = self.map, self.cell_size
         za, zb = ground_at(m.ground, cs, xa, ya), ground_at(m.ground, cs, xb, yb)
+        parts = np.empty((3, 5))
         for (ex, ey, ez), (tx, ty, tz) in (((xa, ya, za), (xb, yb, zb)), ((xb, yb, zb), (xa, ya, za))):
             eye = ez + EYE_HEIGHT[ST_STAND]
+            for k in range(3):  # standing, no lean: the parts stand on the feet's axis whatever the yaw
+                parts[k] = tx, ty, tz + PARTS[ST_STAND, k, 0], tz + PARTS[ST_STAND, k, 1], PARTS[ST_STAND, k, 2]
             for k in range(3):
-                z0, z1 = PARTS[ST_STAND, k, 0], PARTS[ST_STAND, k, 1]
-                for zt in (tz + z0 + 0.05, tz + 0.5 * (z0 + z1), tz + z1 - 0.02):
-                    if line_of_sight(m.top, cs, ex, ey, eye, tx, ty, zt):
-                        return False
+                if part_in_sight(m.top, cs, ex, ey, eye, parts, k):
+                    return False
         return True
 
     def place(self, a: int, x: float, y: float, yaw: float = 0.0, pitch: float = 0.0,

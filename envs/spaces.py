@@ -209,9 +209,9 @@ BASIC = SlotTable("basic", 124, [
 ])
 
 OPPONENT = SlotTable("opponent", 99, [
-    Slot("visible", 1, "the opponent is in view and in line of sight"),
+    Slot("visible", 1, "the opponent is in view and some surface point of a part in line of sight"),
     Slot("in_fov", 1, "the opponent's last known position lies inside the view cone"),
-    Slot("part_visible", 3, "line of sight to head, torso, legs (only while in view)"),
+    Slot("part_visible", 3, "line of sight to any of 5 surface points of head, torso, legs (only while in view)"),
     Slot("part_aim_error", 6, "yaw, pitch error from the barrel to head, torso, legs / 10 degrees (when visible)"),
     Slot("part_distance", 3, "distance to head, torso, legs / 300 m (when visible)"),
     Slot("relative_local", 3, "opponent position forward, left, up / 100 m (when visible)"),

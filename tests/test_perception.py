@@ -87,7 +87,8 @@ def test_opponent_behind_the_view_cone_is_not_seen():
 
 
 def test_crouching_behind_a_low_wall_hides_the_whole_body():
-    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 1.1)]))
+    # 1.2 m: over a 1.1 m wall a standing eye 10 m off sees the top of a crouched head (1.08 m)
+    env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 1.2)]))
     env.core.place(0, 40.0, 40.0, yaw=0.0)
     env.core.place(1, 50.2, 40.0, posture=sim.ST_CROUCH)
     assert env.core.opponent[0][sp.OPPONENT.offset("visible")] == 0.0
