@@ -95,6 +95,9 @@ class NsrlConfig:
     navmesh_time_limit_s: float = 30.0  # a running path stops after this long
     navmesh_true_target: bool = False  # path to the opponent's true position, not its last known one
     confidence_angle_deg: float = math.degrees(math.atan(40.0 / 1500.0))  # the paper's baseline angle
+    # the baseline is scaled by the rifle's current spread over its spread standing still (crouch, prone, ADS
+    # tighter; speed and jumping wider), so stance matters under the rule; false: the fixed baseline
+    confidence_follows_spread: bool = True
     burst_gap_s: float = 0.25  # a shot this soon after the previous one lands within r/3 of it
     engage_angle_deg: float = 15.0  # the rule takes a shot only when the barrel points this close to the target
 

@@ -90,8 +90,8 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
  P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE, P_RELOAD_BELOW, P_STEP_WALK,
- P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F) = range(54)
-NUM_PARAMS = 54
+ P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F, P_CONF_SPREAD) = range(55)
+NUM_PARAMS = 55
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -470,7 +470,10 @@ def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
 
     The shot lands inside the confidence region, a cone of angular radius r
     (the paper's baseline angle arctan(40/1500), so its radius in metres grows
-    with distance) round the part's centre: the offset is a 2-D Gaussian of
+    with distance) round the part's centre. With ``confidence_follows_spread``
+    the baseline is scaled by the rifle's current spread over its spread
+    standing still, so stance, ADS, speed and jumping matter under the rule as
+    they do for a raw shot. The offset is a 2-D Gaussian of
     sigma r/2 truncated at r. A shot within ``burst_gap_s`` of the previous one
     lands within r/3 of it (and still within r). The barrel settles on the aim
     point; recoil still kicks it but does not move the impact."""
@@ -486,6 +489,8 @@ def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
     aim_yaw = math.atan2(py, px)
     aim_pitch = math.atan2(pz, math.sqrt(px * px + py * py))
     r = math.radians(prm[P_CONF_ANGLE])
+    if prm[P_CONF_SPREAD] > 0 and prm[P_SPREAD] > 0:
+        r *= st[a, S_SPREAD] / prm[P_SPREAD]
     th = 2.0 * math.pi * u_angle
     if t - st[a, S_BURST_T] <= prm[P_BURST_GAP]:
         rho = (r / 3.0) * math.sqrt(u_radius)
@@ -1357,6 +1362,7 @@ class ArenaCore:
         p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
         p[P_SLICE], p[P_NAV_LIMIT] = ns.navmesh_slice_steps, ns.navmesh_time_limit_s
         p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
+        p[P_CONF_SPREAD] = float(ns.confidence_follows_spread)
         p[P_TRUE_TARGET] = float(ns.navmesh_true_target)
         p[P_ENGAGE_ANGLE] = math.radians(ns.engage_angle_deg)
         p[P_RELOAD_BELOW] = rf.reload_below_fraction

@@ -14,21 +14,23 @@ from test_physics import act, step
 BASE_ANGLE = math.atan(40.0 / 1500.0)
 
 
-def shoot_range(distance, shots, gap_steps, obstacles=(), target_posture=sim.ST_STAND, rules=True, seed=0):
+def shoot_range(distance, shots, gap_steps, obstacles=(), target_posture=sim.ST_STAND, rules=True, seed=0,
+                shooter=None, nsrl=None):
     """Fire at a target that cannot die; returns each shot's angular offset (yaw, pitch)
-    from the aim point and the body part aimed at."""
+    from the aim point and the body part aimed at. ``shooter``: heads the shooter holds every step."""
     env = scenario(flat_map(list(obstacles), width=200.0 + distance), combatant={"max_health": 1e12},
                    rifle={"magazine": 10 ** 6},
-                   nsrl={"shooting_rules": rules}, max_steps=10 ** 6)
+                   nsrl={"shooting_rules": rules, **(nsrl or {})}, max_steps=10 ** 6)
     env.reset(seed=seed, options={"spawn": [(20.0, 40.0), (20.0 + distance, 40.0)]})
     env.core.place(1, 20.0 + distance, 40.0, yaw=math.pi, posture=target_posture)
     face(env, 0, 1)
     offsets, parts = [], []
     hold = act(posture=[sp.POSTURE_STAND, sp.POSTURE_CROUCH, sp.POSTURE_PRONE][target_posture])
+    shooter = shooter or {}
     while len(offsets) < shots:
         for _ in range(gap_steps - 1):
-            step(env, act(), hold)
-        _, _, _, _, infos = step(env, act(fire=1), hold)
+            step(env, act(**shooter), hold)
+        _, _, _, _, infos = step(env, act(fire=1, **shooter), hold)
         info = infos["player_0"]
         for row in info["shots"][: info["num_shots"]]:
             origin, impact = row[0:3], row[3:6]
@@ -113,3 +115,34 @@ def test_the_rule_only_takes_shots_the_barrel_points_near_the_target():
     _, _, _, _, infos = step(env, act(fire=1))
     assert infos["player_0"]["hits"].sum() == 0
     assert env.core.state[0, sim.S_YAW] == pytest.approx(yaw0)  # the barrel was not pulled onto the target
+
+
+CROUCH_ADS = dict(posture=sp.POSTURE_CROUCH, special=sp.SPECIAL_ADS)
+JUMPING = dict(posture=sp.POSTURE_JUMP)
+
+
+def test_the_confidence_region_follows_the_rifles_spread():
+    from envs.config import RifleConfig
+    rf = RifleConfig()
+    radius = {}
+    for name, shooter in (("stand", None), ("crouch_ads", CROUCH_ADS), ("jump", JUMPING)):
+        offsets, _ = shoot_range(25.0, shots=400, gap_steps=4, shooter=shooter)
+        radius[name] = np.hypot(offsets[:, 0], offsets[:, 1])
+    # crouched with ADS: the baseline times crouch and ADS factors of the spread
+    tight = BASE_ANGLE * rf.spread_crouch_factor * rf.spread_ads_factor
+    assert radius["crouch_ads"].max() <= tight * (1 + 1e-6)
+    assert radius["crouch_ads"].mean() < 0.5 * radius["stand"].mean()
+    # in the air: the airborne spread widens it
+    assert radius["jump"].mean() > 2.0 * radius["stand"].mean()
+    assert radius["stand"].max() <= BASE_ANGLE * (1 + 1e-6)
+
+
+def test_with_confidence_follows_spread_off_the_region_is_the_fixed_baseline():
+    fixed = {"confidence_follows_spread": False}
+    stand, _ = shoot_range(25.0, shots=300, gap_steps=4, nsrl=fixed)
+    crouch, _ = shoot_range(25.0, shots=300, gap_steps=4, shooter=CROUCH_ADS, nsrl=fixed)
+    jump, _ = shoot_range(25.0, shots=300, gap_steps=4, shooter=JUMPING, nsrl=fixed)
+    for offsets in (stand, crouch, jump):
+        radius = np.hypot(offsets[:, 0], offsets[:, 1])
+        assert radius.max() <= BASE_ANGLE * (1 + 1e-6)
+        assert radius.mean() == pytest.approx(np.hypot(*stand.T).mean(), rel=0.15)
