@@ -23,7 +23,7 @@ class RewardWeights:
     win: float = 20.0  # terminal, the opponent died
     lose: float = -20.0  # terminal, we died
     draw: float = -25.0  # terminal, timeout or both died at once: worse than a loss
-    navigation: float = 0.05  # per metre the distance to the opponent shrank this step
+    navigation: float = 0.05  # per metre this step moved the agent toward the opponent (see below)
     hit_dealt: float = 1.0  # combat: per bullet that hit the opponent
     hit_taken: float = -1.0  # combat: per enemy bullet that hit us
     damage_dealt: float = 0.05  # combat: per point of health taken from the opponent (a kill's worth: 5)
@@ -33,6 +33,9 @@ class RewardWeights:
     jitter: float = -0.02  # movement: a turn of 10 degrees or more reversing the last one
     posture_spam: float = -0.05  # movement: a posture change within 1 s of the previous one
     exposed_under_fire: float = -0.05  # movement: standing in the open (nothing within 10 m) under fire
+    # navigation pays only the agent's own displacement projected on the direction to the opponent; false:
+    # the paper's change of distance, which also pays an agent standing still while the other approaches
+    navigation_own_motion: bool = True
 
 
 @dataclass

@@ -45,8 +45,10 @@ NUM_AGENTS = 2
  S_NAV_STALL, S_NSRL,
  # how far this step's footsteps carry (metres; 0: silent), and the barrel-to-target angle of the
  # last step (radians; -1 when the target was not visible), for the aim shaping
- S_NOISE_R, S_AIM_PREV) = range(76)
-NUM_STATE = 76
+ S_NOISE_R, S_AIM_PREV,
+ # where the agent stood when the last step began, for the navigation reward's own-motion term
+ S_PREV_X, S_PREV_Y) = range(78)
+NUM_STATE = 78
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -1254,8 +1256,10 @@ def _aim_angle(st, a, b):
 
 
 @njit(cache=True)
-def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
-    """Weighted reward terms of the step, terms[agent, term]."""
+def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms, own_motion):
+    """Weighted reward terms of the step, terms[agent, term]. ``own_motion``: navigation pays the agent's
+    own displacement toward the opponent (projected on the direction to it at the step's start), not the
+    change of distance, which also pays an agent standing still while the other approaches."""
     terms[:] = 0.0
     for a in range(NUM_AGENTS):
         b = 1 - a
@@ -1267,7 +1271,14 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
             else:
                 terms[a, R_DRAW] = w[R_DRAW]
         dist = math.sqrt((st[a, S_X] - st[b, S_X]) ** 2 + (st[a, S_Y] - st[b, S_Y]) ** 2)
-        terms[a, R_NAV] = w[R_NAV] * (st[a, S_DIST_PREV] - dist)
+        if own_motion:
+            ux, uy = st[b, S_PREV_X] - st[a, S_PREV_X], st[b, S_PREV_Y] - st[a, S_PREV_Y]
+            n = math.sqrt(ux * ux + uy * uy)
+            if n > 1e-9:
+                terms[a, R_NAV] = w[R_NAV] * ((st[a, S_X] - st[a, S_PREV_X]) * ux
+                                              + (st[a, S_Y] - st[a, S_PREV_Y]) * uy) / n
+        else:
+            terms[a, R_NAV] = w[R_NAV] * (st[a, S_DIST_PREV] - dist)
         terms[a, R_HIT_DEALT] = w[R_HIT_DEALT] * st[a, S_HITS_STEP]
         terms[a, R_HIT_TAKEN] = w[R_HIT_TAKEN] * st[b, S_HITS_STEP]
         terms[a, R_DMG_DEALT] = w[R_DMG_DEALT] * st[a, S_DMG_DEALT_STEP]
@@ -1286,6 +1297,7 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
             terms[a, R_EXPOSED] = w[R_EXPOSED]
     for a in range(NUM_AGENTS):
         st[a, S_DIST_PREV] = math.sqrt((st[0, S_X] - st[1, S_X]) ** 2 + (st[0, S_Y] - st[1, S_Y]) ** 2)
+        st[a, S_PREV_X], st[a, S_PREV_Y] = st[a, S_X], st[a, S_Y]
 
 
 # ===========================================================================
@@ -1431,6 +1443,7 @@ class ArenaCore:
             st[a, S_YAW] = yaws[a]
             st[a, S_SPREAD] = self.config.rifle.spread_deg
         st[:, S_DIST_PREV] = math.hypot(x1 - x0, y1 - y0)
+        st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
         self.prev_action[:] = sp.NOOP_ACTION
         self.terminated = self.truncated = False
         self.reward_terms[:] = 0.0
@@ -1494,6 +1507,7 @@ class ArenaCore:
         st[a, S_NAV_RUNNING] = st[a, S_NAV_I] = st[a, S_NAV_N] = 0.0
         st[:, S_AIM_PREV] = -1.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
+        st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
 
@@ -1513,7 +1527,7 @@ class ArenaCore:
         self.terminated = bool(died)
         self.truncated = not died and self.world[W_STEP] >= self.config.max_steps
         reward_kernel(st, self.world, self.env, self.reward_weights, self.terminated, self.truncated,
-                      self.jitter, self.reward_terms)
+                      self.jitter, self.reward_terms, self.config.rewards.navigation_own_motion)
 
     def _navmesh_decisions(self, actions: np.ndarray) -> None:
         """Start, resume or stop navmesh paths (the time-sliced part of the rule)."""

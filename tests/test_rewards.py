@@ -100,3 +100,20 @@ def test_posture_spam_and_jitter_are_penalised():
     terms = infos["player_0"]["reward_terms"]
     assert terms[TERM["posture_spam"]] == env.config.rewards.posture_spam
     assert terms[TERM["jitter"]] == env.config.rewards.jitter
+
+
+@pytest.mark.parametrize("own_motion", [True, False])
+def test_navigation_pays_own_motion_toward_the_opponent_only(own_motion):
+    env = scenario(flat_map(), rewards={"navigation_own_motion": own_motion})
+    env.core.place(0, 20.0, 40.0, yaw=0.0)
+    env.core.place(1, 80.0, 40.0, yaw=math.pi)
+    run = env.config.combatant.run_speed * env.config.dt
+    # agent 0 stands still while agent 1 runs at it: only the paper's change of distance pays agent 0
+    _, _, _, _, infos = step(env, act(), act(move_type=sp.MOVE_RUN, motion=0))
+    nav = [infos[a]["reward_terms"][TERM["navigation"]] for a in ("player_0", "player_1")]
+    assert nav[1] == pytest.approx(0.05 * run, rel=1e-4)
+    assert nav[0] == (0.0 if own_motion else pytest.approx(0.05 * run, rel=1e-4))
+    # sideways (90 degrees left of the opponent's direction) pays nothing of its own
+    _, _, _, _, infos = step(env, act(move_type=sp.MOVE_RUN, motion=sp.MOTION_ANGLES_DEG.index(90.0)), act())
+    if own_motion:
+        assert infos["player_0"]["reward_terms"][TERM["navigation"]] == pytest.approx(0.0, abs=1e-9)

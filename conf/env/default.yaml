@@ -31,6 +31,7 @@ rewards:
   jitter: -0.02
   posture_spam: -0.05
   exposed_under_fire: -0.05
+  navigation_own_motion: true  # navigation pays own motion toward the opponent; false: change of distance (paper)
 nsrl:
   navmesh: true               # path_type may choose navmesh paths; false masks them (pure RL)
   shooting_rules: true        # in combat shots land in the confidence region; false: raw aim (pure RL)
@@ -38,5 +39,6 @@ nsrl:
   navmesh_time_limit_s: 30.0
   navmesh_true_target: false  # path to the true position instead of the last known one
   confidence_angle_deg: 1.527525442212927  # arctan(40/1500), the paper's baseline angle
+  confidence_follows_spread: true  # the baseline scaled by the rifle's spread over standing still's
   burst_gap_s: 0.25
   engage_angle_deg: 15.0      # the rule takes a shot only when the barrel points this close to the target
