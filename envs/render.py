@@ -1,4 +1,4 @@
-"""Top-down RGB picture of a match: the map, both agents, their view cones and shots."""
+"""Top-down RGB picture of a match: the map, both agents, their view cones, shots and navmesh paths."""
 
 from __future__ import annotations
 
@@ -7,12 +7,13 @@ import math
 import numpy as np
 
 from envs import spaces as sp
-from envs.sim import S_X, S_Y, S_YAW, S_ALIVE, ArenaCore
+from envs.sim import S_ALIVE, S_NAV_I, S_NAV_N, S_NAV_RUNNING, S_X, S_Y, S_YAW, ArenaCore
 
 PIXELS_PER_METRE_MAX = 2.0
 MAX_WIDTH_PX = 1200
 AGENT_COLOURS = np.array([[40, 110, 230], [220, 50, 40]], np.uint8)
 SHOT_COLOUR = np.array([255, 220, 40], np.uint8)
+PATH_COLOURS = np.array([[120, 200, 255], [255, 150, 200]], np.uint8)  # each agent's navmesh path, lighter
 # One colour per obstacle kind, OBSTACLE_KINDS order.
 KIND_COLOURS = np.array([
     [0, 0, 0],  # open ground (unused: the ground is shaded by height)
@@ -88,6 +89,13 @@ def render_top_down(core: ArenaCore) -> np.ndarray:
         for side in (-0.5, 0.5):
             ang = yaw + side * fov
             _draw_line(img, scale, x, y, x + cone * math.cos(ang), y + cone * math.sin(ang), colour // 2 + 100)
+        if st[a, S_NAV_RUNNING] > 0:
+            # the rest of the path being followed: from the agent through the corners still ahead
+            px, py = x, y
+            for cx, cy in core.nav_path[a, int(st[a, S_NAV_I]):int(st[a, S_NAV_N])]:
+                _draw_line(img, scale, px, py, cx, cy, PATH_COLOURS[a], width=2)
+                px, py = cx, cy
+            _draw_disc(img, scale, px, py, max(3.0, scale), PATH_COLOURS[a])
         _draw_line(img, scale, x, y, x + 6 * math.cos(yaw), y + 6 * math.sin(yaw), colour, width=3)
         for shot in core.shots[a, : core.n_shots[a]]:
             _draw_line(img, scale, shot[0], shot[1], shot[3], shot[4], SHOT_COLOUR)

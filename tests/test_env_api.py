@@ -90,3 +90,31 @@ def test_rgb_array_render_draws_both_agents():
     for colour in AGENT_COLOURS:
         assert (frame == colour).all(axis=2).sum() > 5
     assert parallel_env(**SMALL).render() is None
+
+
+def test_render_draws_the_navmesh_path_being_followed():
+    from conftest import box, flat_map, scenario
+    from envs import sim
+    from envs import spaces as sp
+    from envs.render import PATH_COLOURS
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]), render_mode="rgb_array",
+                   nsrl={"navmesh_true_target": True})
+    env.reset(seed=0, options={"spawn": [(40.0, 40.0, 0.0), (60.0, 40.0, 0.0)]})
+    noop = sp.NOOP_ACTION.copy()
+    go = noop.copy()
+    go[sp.H_PATH_TYPE] = sp.PATH_NAVMESH_TARGET
+    for _ in range(10):  # to the next navmesh time slice
+        env.step({"player_0": noop, "player_1": noop})
+    assert not (env.render() == PATH_COLOURS[0]).all(axis=2).any()  # no path: none drawn
+    env.step({"player_0": go, "player_1": noop})
+    assert env.core.state[0, sim.S_NAV_RUNNING] == 1.0
+    frame = env.render()
+    path = env.core.nav_path[0, :int(env.core.state[0, sim.S_NAV_N])]
+    # the path goes round the wall's end: its pixels reach every corner still ahead
+    drawn = (frame == PATH_COLOURS[0]).all(axis=2)
+    assert drawn.sum() > 20
+    h_px = frame.shape[0]
+    scale = frame.shape[1] / env.arena_map.width
+    ys, xs = np.nonzero(drawn)
+    for corner in path[int(env.core.state[0, sim.S_NAV_I]):-1]:  # the last corner is under the opponent's disc
+        assert np.hypot(xs / scale - corner[0], (h_px - 1 - ys) / scale - corner[1]).min() < 1.5
