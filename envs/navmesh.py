@@ -2,9 +2,11 @@
 
 Build: the walkable area is the map minus every obstacle footprint grown by
 ``NAVMESH_CLEARANCE`` (the agent's radius plus a margin for the 0.5 m
-collision grid, so that a path never leads into a cell the agent may not
-enter). The area is cut into square tiles (bounding the size of triangles,
-which keeps the corridor choice of A* honest in wide open fields) and each
+collision grid) and minus every cell of the map's blocked grid grown by
+``BLOCKED_MARGIN`` (the grid is what collision refuses, and on diagonals it
+reaches further than the clearance; steep ground is in it too), so that no
+straight segment of a path crosses a cell the agent may not enter. The area
+is cut into square tiles (bounding the size of triangles, which keeps the corridor choice of A* honest in wide open fields) and each
 tile is triangulated by shapely's constrained Delaunay triangulation.
 Triangles sharing an edge are neighbours.
 
@@ -33,6 +35,10 @@ from envs.arena_map import AGENT_RADIUS, DISC_KINDS, ArenaMap
 log = logging.getLogger(__name__)
 
 NAVMESH_CLEARANCE = AGENT_RADIUS + 0.6  # metres kept from every obstacle footprint and the map edge
+# metres kept from every cell of the map's blocked grid: the grid (cells whose centre is within AGENT_RADIUS of
+# an obstacle cell, steep ground) reaches up to ~1.5 m from a footprint on diagonals, past the clearance above,
+# and a path the agent follows must never lead into a cell its collision refuses
+BLOCKED_MARGIN = 0.4
 TILE_SIZE = 20.0  # metres; triangles never span more than a tile
 SNAP_RADIUS = 3.0  # a query point this close to the mesh is moved onto it
 # Weighted A*: the corridor found is at most this factor longer than the best one;
@@ -102,7 +108,8 @@ class Navmesh:
     def build(cls, arena_map: ArenaMap) -> "Navmesh":
         c = NAVMESH_CLEARANCE
         w, h = arena_map.width, arena_map.height
-        grown = _grown_footprints(arena_map.obstacles, c)
+        grown = _grown_footprints(arena_map.obstacles, c) + _blocked_shapes(arena_map.blocked, arena_map.cell_size,
+                                                                               BLOCKED_MARGIN)
         tree = STRtree(grown) if grown else None
         triangles = []
         for x0 in np.arange(0.0, w, TILE_SIZE):
@@ -182,6 +189,21 @@ def _grown_footprints(obstacles: np.ndarray, clearance: float) -> list:
             shapes.append(shapely.Polygon(np.stack([cx + c * corners[:, 0] - s * corners[:, 1],
                                                     cy + s * corners[:, 0] + c * corners[:, 1]], axis=1)))
     return shapes
+
+
+def _blocked_shapes(blocked: np.ndarray, cs: float, margin: float) -> list:
+    """The blocked grid's cells as polygons grown by ``margin``: row runs of cells merged, then simplified
+    within half the margin (so the result still covers every blocked cell, with few vertices)."""
+    boxes = []
+    for iy in range(blocked.shape[0]):
+        row = np.concatenate([[False], blocked[iy], [False]])
+        edges = np.flatnonzero(row[1:] != row[:-1])
+        for x0, x1 in zip(edges[::2], edges[1::2]):
+            boxes.append(box(x0 * cs, iy * cs, x1 * cs, (iy + 1) * cs))
+    if not boxes:
+        return []
+    merged = shapely.union_all(boxes).buffer(margin, join_style="mitre").simplify(0.85 * margin)
+    return list(getattr(merged, "geoms", [merged]))
 
 
 def _signed_area(tris: np.ndarray) -> np.ndarray:

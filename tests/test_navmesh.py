@@ -248,3 +248,29 @@ def test_an_agent_outside_nsrl_agents_cannot_start_a_path_by_sending_the_masked_
         step(env)
     step(env, act(path_type=sp.PATH_NAVMESH_TARGET), act(path_type=sp.PATH_NAVMESH_TARGET))
     assert env.core.state[0, sim.S_NAV_RUNNING] == 1.0 and env.core.state[1, sim.S_NAV_RUNNING] == 0.0
+
+
+def _segment_cells_blocked(arena_map, a, b, step=0.01):
+    """The blocked cells a straight segment passes through, by a 1 cm march."""
+    n = max(int(np.hypot(*(b - a)) / step), 1) + 1
+    pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
+    ix = np.floor(pts[:, 0] / arena_map.cell_size).astype(int)
+    iy = np.floor(pts[:, 1] / arena_map.cell_size).astype(int)
+    return arena_map.blocked[iy, ix]
+
+
+def test_no_segment_of_a_path_touches_a_cell_the_agent_may_not_enter(mesh, default_map):
+    rng = np.random.default_rng(5)
+    points = on_mesh_points(mesh, default_map, 300, seed=11)
+    bad, found = [], 0
+    for i in range(150):
+        path = mesh.find_path(points[2 * i], points[2 * i + 1])
+        if path is None:
+            continue
+        found += 1
+        for a, b in zip(path[:-1], path[1:]):
+            if _segment_cells_blocked(default_map, a, b).any():
+                bad.append((i, a.tolist(), b.tolist()))
+                break
+    assert found > 100
+    assert not bad, f"{len(bad)} of {found} paths cross blocked cells, e.g. {bad[:3]}"
