@@ -45,8 +45,10 @@ NUM_AGENTS = 2
  S_NAV_STALL, S_NSRL,
  # how far this step's footsteps carry (metres; 0: silent), and the barrel-to-target angle of the
  # last step (radians; -1 when the target was not visible), for the aim shaping
- S_NOISE_R, S_AIM_PREV) = range(76)
-NUM_STATE = 76
+ S_NOISE_R, S_AIM_PREV,
+ # where the agent stood when the last step began, for the navigation reward's own-motion term
+ S_PREV_X, S_PREV_Y) = range(78)
+NUM_STATE = 78
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -90,8 +92,8 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_SPREAD_AIR, P_RECOIL_P, P_RECOIL_Y, P_RECOIL_RECOVERY, P_HEAR_R, P_HEAR_ERR, P_FOV, P_VFOV,
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
  P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE, P_RELOAD_BELOW, P_STEP_WALK,
- P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F, P_SEARCH) = range(55)
-NUM_PARAMS = 55
+ P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F, P_CONF_SPREAD, P_SEARCH) = range(56)
+NUM_PARAMS = 56
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
@@ -222,6 +224,45 @@ def body_parts(st, b, out):
         out[k, 2] = st[b, S_Z] + PARTS[p, k, 0]
         out[k, 3] = st[b, S_Z] + PARTS[p, k, 1]
         out[k, 4] = PARTS[p, k, 2]
+
+
+PART_POINTS = 5  # surface points per body part that visibility traces to
+
+
+@njit(cache=True)
+def part_point(parts, k, ex, ey, i):
+    """Surface point i (0..PART_POINTS-1) of body part k as seen from an eye at (ex, ey): the near face at mid
+    height, the left and right silhouette at mid height, and the near rim of the top and of the bottom.
+    Tracing only the centre missed a part that showed an edge round cover; visibility and the spawn check
+    trace to these same points, so "hidden" at spawn and "not visible" in the observation agree."""
+    cx, cy, z0, z1, r = parts[k, 0], parts[k, 1], parts[k, 2], parts[k, 3], parts[k, 4]
+    ux, uy = ex - cx, ey - cy
+    n = math.sqrt(ux * ux + uy * uy)
+    if n < 1e-6:
+        ux, uy = 1.0, 0.0
+    else:
+        ux, uy = ux / n, uy / n
+    zm = 0.5 * (z0 + z1)
+    if i == 0:
+        return cx + ux * r, cy + uy * r, zm
+    if i == 1:
+        return cx - uy * r, cy + ux * r, zm
+    if i == 2:
+        return cx + uy * r, cy - ux * r, zm
+    if i == 3:
+        return cx + ux * r, cy + uy * r, z1
+    # 5 cm up: the legs' bottom is on the ground, which the height grid may hold a little higher
+    return cx + ux * r, cy + uy * r, z0 + 0.05
+
+
+@njit(cache=True)
+def part_in_sight(top, cs, ex, ey, ez, parts, k):
+    """Some surface point of body part k is in line of sight from the eye."""
+    for i in range(PART_POINTS):
+        px, py, pz = part_point(parts, k, ex, ey, i)
+        if line_of_sight(top, cs, ex, ey, ez, px, py, pz):
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -431,7 +472,10 @@ def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
 
     The shot lands inside the confidence region, a cone of angular radius r
     (the paper's baseline angle arctan(40/1500), so its radius in metres grows
-    with distance) round the part's centre: the offset is a 2-D Gaussian of
+    with distance) round the part's centre. With ``confidence_follows_spread``
+    the baseline is scaled by the rifle's current spread over its spread
+    standing still, so stance, ADS, speed and jumping matter under the rule as
+    they do for a raw shot. The offset is a 2-D Gaussian of
     sigma r/2 truncated at r. A shot within ``burst_gap_s`` of the previous one
     lands within r/3 of it (and still within r). The barrel settles on the aim
     point; recoil still kicks it but does not move the impact."""
@@ -447,6 +491,8 @@ def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
     aim_yaw = math.atan2(py, px)
     aim_pitch = math.atan2(pz, math.sqrt(px * px + py * py))
     r = math.radians(prm[P_CONF_ANGLE])
+    if prm[P_CONF_SPREAD] > 0 and prm[P_SPREAD] > 0:
+        r *= st[a, S_SPREAD] / prm[P_SPREAD]
     th = 2.0 * math.pi * u_angle
     if t - st[a, S_BURST_T] <= prm[P_BURST_GAP]:
         rho = (r / 3.0) * math.sqrt(u_radius)
@@ -723,7 +769,7 @@ def perceive_kernel(st, world, prm, top, cs, track):
         for k in range(3):
             seen = False
             if in_fov and dist <= prm[P_VIEW_RANGE] and st[b, S_ALIVE] > 0:
-                seen = line_of_sight(top, cs, ex, ey, ez, parts[k, 0], parts[k, 1], 0.5 * (parts[k, 2] + parts[k, 3]))
+                seen = part_in_sight(top, cs, ex, ey, ez, parts, k)
             st[a, S_PART_VIS0 + k] = 1.0 if seen else 0.0
             vis = vis or seen
         st[a, S_VISIBLE] = 1.0 if vis else 0.0
@@ -883,8 +929,9 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
         if prev_d > 0:
             O[O_DIST_CHANGE] = (dist - prev_d) / 5.0
         O[O_MOVING] = 1.0 if speed_b > 0.5 else 0.0
-        cdx, cdy = math.cos(pitch) * math.cos(yaw + st[a, S_RECOIL_YAW]), math.cos(pitch) * math.sin(yaw + st[a, S_RECOIL_YAW])
-        cdz = math.sin(pitch + st[a, S_RECOIL_PITCH])
+        # the barrel as it points now, recoil and all, in every component (a shot leaves along it)
+        bp, by_ = pitch + st[a, S_RECOIL_PITCH], yaw + st[a, S_RECOIL_YAW]
+        cdx, cdy, cdz = math.cos(bp) * math.cos(by_), math.cos(bp) * math.sin(by_), math.sin(bp)
         tb, kb = ray_body(parts, ex, ey, ez, cdx, cdy, cdz)
         if kb >= 0 and st[a, S_PART_VIS0 + kb] > 0:
             crosshair = 1.0
@@ -1210,8 +1257,10 @@ def _aim_angle(st, a, b):
 
 
 @njit(cache=True)
-def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
-    """Weighted reward terms of the step, terms[agent, term]."""
+def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms, own_motion):
+    """Weighted reward terms of the step, terms[agent, term]. ``own_motion``: navigation pays the agent's
+    own displacement toward the opponent (projected on the direction to it at the step's start), not the
+    change of distance, which also pays an agent standing still while the other approaches."""
     terms[:] = 0.0
     for a in range(NUM_AGENTS):
         b = 1 - a
@@ -1223,7 +1272,14 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
             else:
                 terms[a, R_DRAW] = w[R_DRAW]
         dist = math.sqrt((st[a, S_X] - st[b, S_X]) ** 2 + (st[a, S_Y] - st[b, S_Y]) ** 2)
-        terms[a, R_NAV] = w[R_NAV] * (st[a, S_DIST_PREV] - dist)
+        if own_motion:
+            ux, uy = st[b, S_PREV_X] - st[a, S_PREV_X], st[b, S_PREV_Y] - st[a, S_PREV_Y]
+            n = math.sqrt(ux * ux + uy * uy)
+            if n > 1e-9:
+                terms[a, R_NAV] = w[R_NAV] * ((st[a, S_X] - st[a, S_PREV_X]) * ux
+                                              + (st[a, S_Y] - st[a, S_PREV_Y]) * uy) / n
+        else:
+            terms[a, R_NAV] = w[R_NAV] * (st[a, S_DIST_PREV] - dist)
         terms[a, R_HIT_DEALT] = w[R_HIT_DEALT] * st[a, S_HITS_STEP]
         terms[a, R_HIT_TAKEN] = w[R_HIT_TAKEN] * st[b, S_HITS_STEP]
         terms[a, R_DMG_DEALT] = w[R_DMG_DEALT] * st[a, S_DMG_DEALT_STEP]
@@ -1242,6 +1298,7 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms):
             terms[a, R_EXPOSED] = w[R_EXPOSED]
     for a in range(NUM_AGENTS):
         st[a, S_DIST_PREV] = math.sqrt((st[0, S_X] - st[1, S_X]) ** 2 + (st[0, S_Y] - st[1, S_Y]) ** 2)
+        st[a, S_PREV_X], st[a, S_PREV_Y] = st[a, S_X], st[a, S_Y]
 
 
 # ===========================================================================
@@ -1322,6 +1379,7 @@ class ArenaCore:
         p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
         p[P_SLICE], p[P_NAV_LIMIT] = ns.navmesh_slice_steps, ns.navmesh_time_limit_s
         p[P_CONF_ANGLE], p[P_BURST_GAP] = ns.confidence_angle_deg, ns.burst_gap_s
+        p[P_CONF_SPREAD] = float(ns.confidence_follows_spread)
         p[P_TRUE_TARGET] = float(ns.navmesh_true_target)
         p[P_ENGAGE_ANGLE] = math.radians(ns.engage_angle_deg)
         p[P_RELOAD_BELOW] = rf.reload_below_fraction
@@ -1341,15 +1399,30 @@ class ArenaCore:
         For this match only (a curriculum's stage): ``spawn_distance`` (min, max) metres instead of the
         config's, ``intel_ping_s`` instead of ``config.intel_ping_s``, and ``penalty_scale`` times the
         weights of the human-like penalties (``HUMAN_LIKE_TERMS``)."""
+        # Everything that can fail comes first, and the generator's state is put back if it does: a reset
+        # that raises leaves the running episode and the random stream exactly as they were.
         if spawn is not None:
             for point in spawn:
                 if _blocked_at(self.map.blocked, self.cell_size, point[0], point[1]):
                     raise ValueError(f"reset: spawn point ({point[0]:g}, {point[1]:g}) is inside an obstacle or off "
                                      f"the walkable map")
+        spawn_distance = tuple(spawn_distance) if spawn_distance is not None else self.config.spawn_distance
+        saved = rng.bit_generator.state
+        try:
+            if region is None:
+                region = int(rng.integers(len(self.regions)))
+            yaws = rng.uniform(-math.pi, math.pi, NUM_AGENTS)
+            if spawn is None:
+                (x0, y0), (x1, y1) = self._spawn_pair(rng, region, spawn_distance)
+            else:
+                (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
+                if len(spawn[0]) == 3:
+                    yaws = np.array([spawn[0][2], spawn[1][2]])
+        except BaseException:
+            rng.bit_generator.state = saved
+            raise
         self.rng = rng
-        if region is None:
-            region = int(rng.integers(len(self.regions)))
-        self.spawn_distance = tuple(spawn_distance) if spawn_distance is not None else self.config.spawn_distance
+        self.spawn_distance = spawn_distance
         self.intel_ping_s = self.config.intel_ping_s if intel_ping_s is None else float(intel_ping_s)
         self.reward_weights = self.base_reward_weights.copy()
         self.reward_weights[list(HUMAN_LIKE_TERMS)] *= penalty_scale
@@ -1370,19 +1443,13 @@ class ArenaCore:
             for c in (S_LAST_HIT_TAKEN_T, S_LAST_SHOT_T, S_LAST_POSTURE_T, S_SEEN_T, S_HEARD_T, S_INCOMING_T,
                       S_TRACK_T, S_BURST_T):
                 st[a, c] = NEVER
-        yaws = rng.uniform(-math.pi, math.pi, NUM_AGENTS)
-        if spawn is None:
-            (x0, y0), (x1, y1) = self._spawn_pair(rng, region)
-        else:
-            (x0, y0), (x1, y1) = spawn[0][:2], spawn[1][:2]
-            if len(spawn[0]) == 3:
-                yaws = np.array([spawn[0][2], spawn[1][2]])
         for a, (x, y) in enumerate(((x0, y0), (x1, y1))):
             st[a, S_X], st[a, S_Y] = x, y
             st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)
             st[a, S_YAW] = yaws[a]
             st[a, S_SPREAD] = self.config.rifle.spread_deg
         st[:, S_DIST_PREV] = math.hypot(x1 - x0, y1 - y0)
+        st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
         self.prev_action[:] = sp.NOOP_ACTION
         self.terminated = self.truncated = False
         self.reward_terms[:] = 0.0
@@ -1391,12 +1458,12 @@ class ArenaCore:
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
 
-    def _spawn_pair(self, rng: np.random.Generator, region: int):
+    def _spawn_pair(self, rng: np.random.Generator, region: int, spawn_distance):
         if self.config.spawn_area == "map":
             x0r, y0r, x1r, y1r = 0.0, 0.0, self.map.width, self.map.height
         else:
             x0r, y0r, x1r, y1r = self.regions[region]
-        lo, hi = self.spawn_distance
+        lo, hi = spawn_distance
         m, cs = self.map, self.cell_size
         for _ in range(4000):
             xa, ya = rng.uniform(x0r, x1r), rng.uniform(y0r, y1r)
@@ -1415,16 +1482,18 @@ class ArenaCore:
             f"smaller than spawn_distance")
 
     def _mutually_hidden(self, xa, ya, xb, yb) -> bool:
-        """No standing eye sees any standing body part of the other."""
+        """No standing eye sees any surface point (``part_point``) of a standing body part of the other:
+        the points the observation's "visible" traces to."""
         m, cs = self.map, self.cell_size
         za, zb = ground_at(m.ground, cs, xa, ya), ground_at(m.ground, cs, xb, yb)
+        parts = np.empty((3, 5))
         for (ex, ey, ez), (tx, ty, tz) in (((xa, ya, za), (xb, yb, zb)), ((xb, yb, zb), (xa, ya, za))):
             eye = ez + EYE_HEIGHT[ST_STAND]
+            for k in range(3):  # standing, no lean: the parts stand on the feet's axis whatever the yaw
+                parts[k] = tx, ty, tz + PARTS[ST_STAND, k, 0], tz + PARTS[ST_STAND, k, 1], PARTS[ST_STAND, k, 2]
             for k in range(3):
-                z0, z1 = PARTS[ST_STAND, k, 0], PARTS[ST_STAND, k, 1]
-                for zt in (tz + z0 + 0.05, tz + 0.5 * (z0 + z1), tz + z1 - 0.02):
-                    if line_of_sight(m.top, cs, ex, ey, eye, tx, ty, zt):
-                        return False
+                if part_in_sight(m.top, cs, ex, ey, eye, parts, k):
+                    return False
         return True
 
     def place(self, a: int, x: float, y: float, yaw: float = 0.0, pitch: float = 0.0,
@@ -1445,6 +1514,7 @@ class ArenaCore:
         st[a, S_NAV_RUNNING] = st[a, S_NAV_I] = st[a, S_NAV_N] = 0.0
         st[:, S_AIM_PREV] = -1.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
+        st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
         perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
         self._observe()
 
@@ -1466,7 +1536,7 @@ class ArenaCore:
         self.terminated = bool(died)
         self.truncated = not died and self.world[W_STEP] >= self.config.max_steps
         reward_kernel(st, self.world, self.env, self.reward_weights, self.terminated, self.truncated,
-                      self.jitter, self.reward_terms)
+                      self.jitter, self.reward_terms, self.config.rewards.navigation_own_motion)
 
     def _navmesh_decisions(self, actions: np.ndarray) -> None:
         """Start, resume or stop navmesh paths (the time-sliced part of the rule)."""
@@ -1476,6 +1546,11 @@ class ArenaCore:
             return  # the common case: nothing runs and no request counts now
         t = self.world[W_TIME]
         for a in range(NUM_AGENTS):
+            if st[a, S_NSRL] == 0:
+                # the rules do not apply to this agent: its path_type values are masked, and a masked value
+                # sent anyway must not start a path (as the shooting rule checks S_NSRL too)
+                st[a, S_NAV_RUNNING] = 0.0
+                continue
             if st[a, S_NAV_RUNNING] > 0:
                 moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
                 st[a, S_NAV_STALL] = 0.0 if moved else st[a, S_NAV_STALL] + 1

@@ -92,3 +92,115 @@ def test_bad_reset_options_are_rejected():
         env.reset(seed=0, options={"regoin": 1})
     with pytest.raises(ValueError, match="inside an obstacle or off the walkable map"):
         env.reset(seed=0, options={"spawn": [(-5.0, 1.0), (20.0, 20.0)]})
+
+
+BAD_RESETS = {
+    "spawn off the map": (dict(seed=7, options={"spawn": [(-50.0, 10.0), (20.0, 20.0)]}),
+                          "inside an obstacle or off the walkable map"),
+    "no spawn pair that far apart": (dict(seed=7, options={"spawn_distance": (500.0, 600.0)}), "no spawn pair"),
+    "nsrl_agents None": (dict(options={"nsrl_agents": None}), "nsrl_agents=None, expected a list of agents"),
+    "nsrl_agents a number": (dict(options={"nsrl_agents": 5}), "nsrl_agents=5, expected a list of agents"),
+    "options a list": (dict(options=[1, 2]), r"options=\[1, 2\], expected a dict"),
+    "seed a string": (dict(seed="abc"), "seed='abc', expected a non-negative integer or None"),
+    "seed fractional": (dict(seed=1.5), "seed=1.5, expected a non-negative integer"),
+    "seed negative": (dict(seed=-1), "seed=-1, expected a non-negative integer"),
+    "region True": (dict(options={"region": True}), "region=True, expected a spawn region 0..7"),
+    "spawn of strings": (dict(options={"spawn": [("a", "b"), (1, 2)]}), "spawn=.*expected two finite"),
+}
+
+
+@pytest.mark.parametrize("kwargs,message", BAD_RESETS.values(), ids=BAD_RESETS.keys())
+def test_a_failed_reset_leaves_the_episode_the_rng_and_the_agents_as_they_were(kwargs, message):
+    env = parallel_env(**SMALL)
+    twin = parallel_env(**SMALL)
+    for e in (env, twin):
+        e.reset(seed=3)
+        for _ in range(3):
+            e.step({"player_0": GOOD, "player_1": GOOD})
+    before = snapshot(env)
+    with pytest.raises(ValueError if "no spawn pair" not in message else RuntimeError, match=message):
+        env.reset(**kwargs)
+    after = snapshot(env)
+    assert all(np.array_equal(x, y) for x, y in zip(before, after))
+    assert env.agents == twin.agents
+    # the episode goes on as if nothing had happened, drawing the same random numbers
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        acts = {a: rng.integers(0, sp.HEAD_SIZES) for a in env.agents}
+        a, ra, *_ = env.step(acts)
+        b, rb, *_ = twin.step(acts)
+        assert ra == rb
+        assert all(np.array_equal(a[k][key], b[k][key]) for k in a for key in a[k])
+    # and the next reset without a seed draws what the twin's draws
+    assert np.array_equal(env.reset()[0]["player_0"]["basic"], twin.reset()[0]["player_0"]["basic"])
+
+
+def test_a_ragged_action_list_names_the_agent():
+    env = parallel_env(**SMALL)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="player_1: action .* is not an array of 9 integers"):
+        env.step({"player_0": GOOD, "player_1": [[1, 2], [3], 0, 0, 0, 0, 0, 0, 0]})
+
+
+def test_a_directory_as_map_file_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="is a directory, expected an .npz map file"):
+        parallel_env(map_file=str(tmp_path))
+
+
+# One value per numeric key that would break the game, and what the error says is expected.
+BAD_VALUES = {
+    "obstacle_density": (200.0, r"in \[0, 10\]"), "max_steps": (0, ">= 1"), "decision_hz": (0.0, "> 0"),
+    "physics_substeps": (0, "1..64"), "view_fov_deg": (0.0, r"in \(0, 180\)"),
+    "depth_vfov_deg": (180.0, r"in \(0, 180\)"), "view_range": (0.0, "> 0"), "depth_range": (-1.0, "> 0"),
+    "lidar_range": (0.0, "> 0"), "intel_ping_s": (-1.0, ">= 0"), "map_seed": (-1, ">= 0"), "region": (8, "None or a spawn region 0..7"),
+    "map_size": ((0.0, 10.0), "two positive sizes"), "spawn_distance": ((0.0, 10.0), r"\(min, max\) metres"),
+    "combatant.max_health": (0.0, "> 0"), "combatant.damage_head": (-1.0, ">= 0"),
+    "combatant.damage_torso": (-1.0, ">= 0"), "combatant.damage_legs": (-1.0, ">= 0"),
+    "combatant.walk_speed": (-1.0, "> 0"), "combatant.run_speed": (0.0, "> 0"),
+    "combatant.sprint_speed": (0.0, "> 0"), "combatant.jump_speed": (0.0, "> 0"),
+    "combatant.gravity": (0.0, "> 0"), "combatant.pitch_limit_deg": (0.0, r"in \(0, 90\)"),
+    "combatant.crouch_speed_factor": (0.0, r"in \(0, 1\]"), "combatant.prone_speed_factor": (-0.5, r"in \(0, 1\]"),
+    "combatant.ads_speed_factor": (2.0, r"in \(0, 1\]"),
+    "combatant.footsteps_walk_m": (-1.0, ">= 0"), "combatant.footsteps_run_m": (-1.0, ">= 0"),
+    "combatant.footsteps_sprint_m": (-1.0, ">= 0"), "combatant.footsteps_crouch_factor": (-1.0, ">= 0"),
+    "combatant.footsteps_prone_factor": (-1.0, ">= 0"),
+    "rifle.magazine": (0, ">= 1"), "rifle.reserve": (-1, ">= 0"), "rifle.rounds_per_minute": (0.0, "> 0"),
+    "rifle.reload_seconds": (0.0, "> 0"), "rifle.reload_below_fraction": (1.5, r"in \[0, 1\]"),
+    "rifle.range": (-5.0, "> 0"), "rifle.spread_deg": (-1.0, r"in \[0, 45\)"),
+    "rifle.spread_per_speed_deg": (-1.0, r"in \[0, 45\)"), "rifle.spread_airborne_deg": (90.0, r"in \[0, 45\)"),
+    "rifle.spread_crouch_factor": (-0.1, r"in \[0, 1\]"), "rifle.spread_prone_factor": (1.5, r"in \[0, 1\]"),
+    "rifle.spread_ads_factor": (-1.0, r"in \[0, 1\]"), "rifle.recoil_pitch_deg": (-1.0, r"in \[0, 45\)"),
+    "rifle.recoil_yaw_deg": (-1.0, r"in \[0, 45\)"), "rifle.recoil_recovery_per_s": (-1.0, ">= 0"),
+    "rifle.hearing_radius": (-1.0, ">= 0"), "rifle.hearing_error": (-0.1, r"in \[0, 1\]"),
+    "nsrl.navmesh_slice_steps": (0, ">= 1"), "nsrl.navmesh_time_limit_s": (0.0, "> 0"),
+    "nsrl.confidence_angle_deg": (0.0, r"in \(0, 45\)"), "nsrl.burst_gap_s": (-1.0, ">= 0"),
+    "nsrl.engage_angle_deg": (0.0, r"in \(0, 180\]"), "nsrl.search_cell_m": (0.5, ">= 1 metre"),
+}
+
+
+def _nested(key, value):
+    head, _, rest = key.partition(".")
+    return {head: value} if not rest else {head: {rest: value}}
+
+
+@pytest.mark.parametrize("key", list(BAD_VALUES))
+def test_every_numeric_config_key_has_a_range_check(key):
+    value, expected = BAD_VALUES[key]
+    with pytest.raises(ValueError, match=rf"{key}=.*, expected {expected}"):
+        make_config(**_nested(key, value))
+
+
+def test_the_table_of_bad_values_covers_every_numeric_key():
+    import dataclasses
+    from envs.config import ArenaConfig
+
+    def numeric_keys(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                if f.name != "rewards":  # any finite weight is a valid reward design
+                    yield from numeric_keys(value, f"{f.name}.")
+            elif "int" in str(f.type) or "float" in str(f.type):
+                yield prefix + f.name
+
+    assert sorted(numeric_keys(ArenaConfig())) == sorted(BAD_VALUES)
