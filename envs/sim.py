@@ -451,19 +451,35 @@ def _may_reload(st, a, prm):
 
 
 @njit(cache=True)
-def _barrel_on_target(st, a, prm, parts_b, ox, oy, oz):
-    """The barrel (with recoil) points within the engage angle of the target's
-    torso: the rule places shots the policy aimed, it does not aim for it."""
-    yaw = st[a, S_YAW] + st[a, S_RECOIL_YAW]
-    pitch = st[a, S_PITCH] + st[a, S_RECOIL_PITCH]
+def _angle_to_target(st, a, parts_b, ox, oy, oz, yaw, pitch):
+    """Angle (radians) between a barrel along (yaw, pitch) from (ox, oy, oz) and the nearest centre of the
+    target's body parts that a sees (its torso when it sees none): over a low wall the barrel must point
+    at the head that shows, not at the torso behind the wall."""
     bx, by, bz = math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)
-    tx = parts_b[PART_TORSO, 0] - ox
-    ty = parts_b[PART_TORSO, 1] - oy
-    tz = 0.5 * (parts_b[PART_TORSO, 2] + parts_b[PART_TORSO, 3]) - oz
-    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
-    if norm < 1e-6:
-        return True
-    return (bx * tx + by * ty + bz * tz) / norm >= math.cos(prm[P_ENGAGE_ANGLE])
+    any_seen = st[a, S_PART_VIS0] + st[a, S_PART_VIS1] + st[a, S_PART_VIS2] > 0
+    best = math.pi
+    for k in range(3):
+        if any_seen and st[a, S_PART_VIS0 + k] == 0:
+            continue
+        if not any_seen and k != PART_TORSO:
+            continue
+        tx, ty = parts_b[k, 0] - ox, parts_b[k, 1] - oy
+        tz = 0.5 * (parts_b[k, 2] + parts_b[k, 3]) - oz
+        norm = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if norm < 1e-6:
+            return 0.0
+        c = (bx * tx + by * ty + bz * tz) / norm
+        best = min(best, math.acos(min(max(c, -1.0), 1.0)))
+    return best
+
+
+@njit(cache=True)
+def _barrel_on_target(st, a, prm, parts_b, ox, oy, oz):
+    """The barrel (with recoil) points within the engage angle of a body part of the target that a sees:
+    the rule places shots the policy aimed, it does not aim for it."""
+    angle = _angle_to_target(st, a, parts_b, ox, oy, oz, st[a, S_YAW] + st[a, S_RECOIL_YAW],
+                             st[a, S_PITCH] + st[a, S_RECOIL_PITCH])
+    return angle <= prm[P_ENGAGE_ANGLE]
 
 
 @njit(cache=True)
@@ -1241,19 +1257,12 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
 
 
 @njit(cache=True)
-def _aim_angle(st, a, b):
-    """Angle (radians) between a's barrel, as the heads set it (no recoil), and the centre of b's torso."""
-    parts = np.empty((3, 5))
+def _aim_angle(st, a, b, parts):
+    """The angle (radians) the aim shaping pays for shrinking: a's barrel as the heads set it (no recoil)
+    to the nearest part of b that a sees (``_angle_to_target``); ``parts`` is scratch (3, 5)."""
     body_parts(st, b, parts)
     ox, oy, oz = eye_position(st, a)
-    tx, ty = parts[PART_TORSO, 0] - ox, parts[PART_TORSO, 1] - oy
-    tz = 0.5 * (parts[PART_TORSO, 2] + parts[PART_TORSO, 3]) - oz
-    norm = math.sqrt(tx * tx + ty * ty + tz * tz)
-    if norm < 1e-6:
-        return 0.0
-    yaw, pitch = st[a, S_YAW], st[a, S_PITCH]
-    c = (math.cos(pitch) * math.cos(yaw) * tx + math.cos(pitch) * math.sin(yaw) * ty + math.sin(pitch) * tz) / norm
-    return math.acos(min(max(c, -1.0), 1.0))
+    return _angle_to_target(st, a, parts, ox, oy, oz, st[a, S_YAW], st[a, S_PITCH])
 
 
 @njit(cache=True)
@@ -1262,6 +1271,7 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms, own_mot
     own displacement toward the opponent (projected on the direction to it at the step's start), not the
     change of distance, which also pays an agent standing still while the other approaches."""
     terms[:] = 0.0
+    parts = np.empty((3, 5))
     for a in range(NUM_AGENTS):
         b = 1 - a
         if died or timed_out:
@@ -1285,7 +1295,7 @@ def reward_kernel(st, world, env_obs, w, died, timed_out, jitter, terms, own_mot
         terms[a, R_DMG_DEALT] = w[R_DMG_DEALT] * st[a, S_DMG_DEALT_STEP]
         terms[a, R_DMG_TAKEN] = w[R_DMG_TAKEN] * st[a, S_DMG_TAKEN_STEP]
         # aim: the decrease of the barrel-to-target angle (degrees) between two steps that both saw the target
-        angle = _aim_angle(st, a, b) if st[a, S_VISIBLE] > 0 else -1.0
+        angle = _aim_angle(st, a, b, parts) if st[a, S_VISIBLE] > 0 else -1.0
         if angle >= 0.0 and st[a, S_AIM_PREV] >= 0.0:
             terms[a, R_AIM] = w[R_AIM] * math.degrees(st[a, S_AIM_PREV] - angle)
         st[a, S_AIM_PREV] = angle

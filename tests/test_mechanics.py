@@ -41,7 +41,7 @@ def random_play(matches: int, seed: int = 0):
             actions = random_legal_actions(rng, masks)
             obs, *_ = env.step({a: actions[i] for i, a in enumerate(env.agents)})
             st = env.core.state
-            on_target += [sim._aim_angle(st, a, 1 - a) <= engage for a in range(2) if st[a, sim.S_VISIBLE] > 0]
+            on_target += [sim._aim_angle(st, a, 1 - a, np.empty((3, 5))) <= engage for a in range(2) if st[a, sim.S_VISIBLE] > 0]
     return np.mean(fire_legal), np.mean(on_target), len(on_target)
 
 
@@ -50,9 +50,7 @@ def test_a_random_policy_can_fire_and_points_near_a_visible_target():
     fire_share, on_target_share, visible_steps = random_play(matches=100)
     assert fire_share >= 0.6
     assert visible_steps > 200
-    # visibility counts a part seen by an edge (sim.part_point), so many visible steps show only a sliver
-    # of the body away from where the barrel points
-    assert on_target_share >= 0.15
+    assert on_target_share >= 0.2  # within the engage angle of a part it sees (sim._angle_to_target)
 
 
 def test_pitch_values_are_centred_on_zero_and_level_brings_the_barrel_back():
