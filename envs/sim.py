@@ -1137,9 +1137,16 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
                 continue
             cz = ground_at(ground, cs, cx, cy) + EYE_HEIGHT[ST_CROUCH]
             reach = min(10.0, un + 1.0)
-            tx, ty = cx + ux * reach, cy + uy * reach
             tzz = cz + (tz - cz) * reach / (un + 1.0)
-            if line_of_sight(top, cs, cx, cy, cz, tx, ty, tzz):
+            # hidden means every surface point hidden (part_point): the crouched body's silhouette edges too,
+            # a torso's radius to either side of the line to the threat
+            exposed = False
+            for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
+                sx, sy = cx - uy * side, cy + ux * side
+                if line_of_sight(top, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
+                    exposed = True
+                    break
+            if exposed:
                 continue
             cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
             if cd < best_c:
