@@ -7,8 +7,9 @@ Trains ``python -m league.run +experiment=EXPERIMENT time_limit_minutes=MINUTES`
 every ``--checkpoint-s`` seconds), then plays the final weights against each opponent in the
 arena the run trained in, without any curriculum help (no intel pings, the arena's spawn
 distances, every region, both spawn slots), and prints the win rate with its 95% Wilson interval,
-the minutes and the frames it took. Every checkpoint is played against the first opponent for
-the learning curve, written as ``RUN_DIR/learning.png`` (and ``learning.json``).
+the minutes and the frames it took. Every checkpoint is played against each opponent
+(``--curve-matches``) for the learning curves, drawn in ``RUN_DIR/learning.png`` (numbers in
+``learning.json``).
 
 Overrides after ``--`` go to the training command (e.g. ``-- seed=1 algo.lr=5e-4``).
 """
@@ -30,7 +31,9 @@ sys.path.insert(0, str(ROOT))
 
 def train(experiment: str, minutes: float, run_dir: Path, checkpoint_s: float, overrides: list[str]) -> float:
     """Run the training program; its wall-clock seconds, start-up (and kernel compilation) included."""
+    # the budget is the wall clock: the frame budget is lifted so that the time limit ends the run
     command = [sys.executable, "-m", "league.run", f"+experiment={experiment}", f"time_limit_minutes={minutes}",
+               "collector.total_frames=1000000000",
                f"hydra.run.dir={run_dir}", f"logger.checkpoint_seconds={checkpoint_s}", "logger.keep_checkpoints=1000",
                "logger.progress_bar=false", *overrides]
     print("$", " ".join(command), flush=True)
@@ -82,17 +85,18 @@ def main(argv: list[str] | None = None) -> None:
                           opponent_nsrl=config.league.opponent_nsrl)  # the opponent plays as in training
         return state["counters"], result
 
-    curve = []
+    curves = {opponent: [] for opponent in args.opponents}
     for path in checkpoints:
-        counters, result = play(path, args.opponents[0], args.curve_matches)
-        curve.append((counters["frames"], result.wins, result.matches))
-        print(f"  {counters['frames']:>9,} frames, {counters['seconds'] / 60:5.1f} min: "
-              f"{100 * result.win_rate:5.1f}% won vs {args.opponents[0]} ({result.matches} matches)", flush=True)
-    plot_winrate({args.experiment: curve}, run_dir / "learning.png", args.opponents[0],
-                 title=f"{args.experiment}: win rate vs {args.opponents[0]} over training (2 cores, 95% Wilson)")
+        for opponent, points in curves.items():
+            counters, result = play(path, opponent, args.curve_matches)
+            points.append((counters["frames"], result.wins, result.matches))
+            print(f"  {counters['frames']:>9,} frames, {counters['seconds'] / 60:5.1f} min: "
+                  f"{100 * result.win_rate:5.1f}% won vs {opponent} ({result.matches} matches)", flush=True)
+    plot_winrate({f"vs {opponent}": points for opponent, points in curves.items()}, run_dir / "learning.png",
+                 "BT levels", title=f"{args.experiment}: win rate over training (2 cores, 95% Wilson intervals)")
 
     summary = {"run_dir": str(run_dir), "experiment": args.experiment, "overrides": overrides,
-               "wall_minutes": None if wall_s is None else wall_s / 60, "curve": curve, "final": {}}
+               "wall_minutes": None if wall_s is None else wall_s / 60, "curves": curves, "final": {}}
     counters = read_checkpoint(checkpoints[-1])["counters"]
     print(f"\n{args.experiment}: {counters['frames']:,} frames in {counters['seconds'] / 60:.1f} min of training"
           + ("" if wall_s is None else f" ({wall_s / 60:.1f} min wall clock with start-up)"))

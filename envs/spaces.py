@@ -73,7 +73,8 @@ HEADS: tuple[Head, ...] = (
         "path_type",
         ("atomic", "navmesh_target", "navmesh_keep", "navmesh_cover"),
         "atomic: move along `motion`; navmesh_target: path to the opponent's last known "
-        "position; navmesh_keep: go on along the previous path; navmesh_cover: path to "
+        "position, or with none known a search (the least visited part of the spawn region, "
+        "env.nsrl.navmesh_search); navmesh_keep: go on along the previous path; navmesh_cover: path to "
         "the nearest cover from the threat (env.cover_from_threat). Requests count on time "
         "slices only; a running path holds this head to navmesh_keep; with env.nsrl.navmesh "
         "off the navmesh values are masked.",
