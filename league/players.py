@@ -11,6 +11,11 @@ ones wherever it plays.
     make_player_factory("bt_hard")    BTPlayer of a level in conf/bt/
     make_player_factory("policy:PATH[@small]")  PolicyPlayer of a weights file (a snapshot) of
                                                the default (or named) model preset
+    make_player_factory("onnx:FILE")  OnnxPlayer of a model exported by ``python -m league.export``
+
+Policy and ONNX players sample their actions (each from its own seed); a
+``:greedy`` suffix (``policy:PATH@small:greedy``, ``onnx:FILE:greedy``)
+makes them decode the most likely action instead.
 """
 
 from __future__ import annotations
@@ -73,22 +78,37 @@ class BTPlayer:
         return self.tree.active_branch
 
 
+GREEDY_SUFFIX = ":greedy"
+
+
+def _greedy(rest: str) -> tuple[str, bool]:
+    return (rest[:-len(GREEDY_SUFFIX)], True) if rest.endswith(GREEDY_SUFFIX) else (rest, False)
+
+
 def make_player_factory(spec: str) -> PlayerFactory:
-    """A factory of players from a name: ``random``, a BT level (``bt_easy``, ...)
-    or ``policy:<weights file>[@<model preset>]``."""
+    """A factory of players from a name: ``random``, a BT level (``bt_easy``, ...),
+    ``policy:<weights file>[@<model preset>][:greedy]`` or ``onnx:<exported .onnx file>[:greedy]``."""
     if spec == "random":
         return RandomPlayer
     if spec.startswith("policy:"):
-        # policy:<weights file>[@<model preset of conf/model>]; the weights load once, each
+        # policy:<weights file>[@<model preset of conf/model>][:greedy]; the weights load once, each
         # player keeps its own recurrent state (zeroed at every match)
         from league.train.opponents import FrozenPolicy, PolicyPlayer
         from models.config import load_model_config
 
-        path, _, preset = spec[len("policy:"):].partition("@")
-        frozen = FrozenPolicy(load_model_config(preset or "default"), path)
+        rest, greedy = _greedy(spec[len("policy:"):])
+        path, _, preset = rest.partition("@")
+        frozen = FrozenPolicy(load_model_config(preset or "default"), path, greedy=greedy)
         return lambda: PolicyPlayer(frozen)
+    if spec.startswith("onnx:"):
+        # onnx:<file>[:greedy]: one onnxruntime session, each player keeps its own recurrent state
+        from league.onnx_player import OnnxPlayer, OnnxPolicy
+
+        path, greedy = _greedy(spec[len("onnx:"):])
+        session = OnnxPolicy(path)
+        return lambda: OnnxPlayer(session, greedy=greedy)
     if spec in LEVEL_NAMES or spec.endswith(".yaml"):
         level = load_level(spec)
         return lambda: BTPlayer(level)
     raise ValueError(f"unknown player {spec!r}; expected 'random', one of {list(LEVEL_NAMES)}, a level .yaml "
-                     f"file or 'policy:<checkpoint>'")
+                     f"file, 'policy:<weights file>[@<model preset>][:greedy]' or 'onnx:<exported .onnx>[:greedy]'")
