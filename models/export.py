@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import asdict
 
 import torch
@@ -166,7 +167,10 @@ def export_onnx(networks: nn.Module, config: ModelConfig, path: str | os.PathLik
 
     module = ExportedPolicy(networks).eval()
     dynamic = {name: {0: "batch"} for name in (*INPUTS, *OUTPUTS)}
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # the TorchScript exporter is deprecated in favour of the dynamo one, but it traces the loop over the
+        # heads into a flat graph of plain opset-15 operators (docs/export.md)
+        warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(module, example_inputs(config.lstm_size), str(path), input_names=list(INPUTS),
                           output_names=list(OUTPUTS), dynamic_axes=dynamic, opset_version=opset, dynamo=False,
                           do_constant_folding=True)
