@@ -2,7 +2,8 @@
 
     python -m league.evaluate PLAYER [--opponent bt_easy] [--matches 100] [--map-size W H] [--max-steps N]
 
-PLAYER is ``random``, a BT level (``bt_medium``), ``policy:<weights file>[@<model preset>]``,
+PLAYER is ``random``, a BT level (``bt_medium``), ``policy:<weights file>[@<model preset>][:greedy]``,
+``onnx:<exported .onnx>[:greedy]`` (``python -m league.export``),
 or a training run's directory: then every checkpoint of the run is played in
 turn, giving the win rate over training (a curve; ``--plot`` draws it), in the
 arena the run trained in (its map, timeout and NSRL rules; ``--map-size`` and
