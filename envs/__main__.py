@@ -2,6 +2,8 @@
 
     python -m envs [--matches N] [--map-size W H] [--max-steps N] [--seed S] [--picture PATH]
 
+The picture goes to outputs/arena.png unless --picture says otherwise.
+
 A smoke test of the arena a person can watch: per-match result, length,
 shots and hits, the env's speed, and a top-down picture of the last match.
 """
@@ -23,7 +25,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0), metavar=("W", "H"))
     parser.add_argument("--max-steps", type=int, default=1500, help="decisions per match (10 per second)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--picture", default="arena.png", help="top-down picture of the last match's end")
+    parser.add_argument("--picture", default="outputs/arena.png", help="top-down picture of the last match's end")
     args = parser.parse_args(argv)
 
     env = parallel_env(map_size=tuple(args.map_size), max_steps=args.max_steps, render_mode="rgb_array")
@@ -50,8 +52,10 @@ def main(argv: list[str] | None = None) -> None:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from pathlib import Path
+        Path(args.picture).parent.mkdir(parents=True, exist_ok=True)
         plt.imsave(args.picture, env.render())
-        print(f"wrote {args.picture}")
+        print(f"wrote {Path(args.picture).resolve()}")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,33 @@ from envs.config import ArenaConfig
 from envs.navmesh import MAX_PATH_CORNERS, Navmesh
 from envs.raycast import build_pyramid, depth_column, lidar_ray, line_of_sight, ray_disc, segment_hit
 
+# -- numba's cache knows only this file's timestamp -----------------------------
+# The kernels freeze constants of envs/spaces.py (head values, slot offsets) and inline the jitted
+# functions of envs/raycast.py, so a change there alone would leave stale compiled kernels in the
+# cache (numba keys a cached function on its own source file only). A stamp of those sources next
+# to the cache drops it when they change.
+def _drop_stale_kernel_cache() -> None:
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256(b"".join((here / name).read_bytes() for name in ("spaces.py", "raycast.py"))).hexdigest()
+    cache = here / "__pycache__"
+    stamp = cache / "kernels.stamp"
+    try:
+        if stamp.is_file() and stamp.read_text() == digest:
+            return
+        for path in cache.glob("*.nb[ic]"):
+            path.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba falls back to compiling in memory anyway
+        pass
+
+
+_drop_stale_kernel_cache()
+
+
 NUM_AGENTS = 2
 
 # -- per-agent state columns ------------------------------------------------

@@ -4,6 +4,11 @@ geometry it is about."""
 from __future__ import annotations
 
 import math
+import os
+
+# One torch (and BLAS) thread per test process: on 2 cores more threads make everything slower. Set
+# before torch is imported; subprocesses the tests start inherit it.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
 import pytest
