@@ -227,13 +227,15 @@ def test_the_learning_ladder_composes_into_stages():
     config = to_train_config(_compose("+experiment=quickstart"))
     g = config.league
     assert g.source == "league" and (g.latest_self, g.snapshots, g.bt) == (0.0, 0.0, 1.0)
-    assert all(isinstance(s, CurriculumStage) for s in g.curriculum) and len(g.curriculum) == 8
-    assert [s.opponent for s in g.curriculum] == ["bt_static"] * 3 + ["bt_easy"] * 3 + ["bt_medium", "bt_hard"]
-    assert [i for i, s in enumerate(g.curriculum) if s.floor] == [2, 5]
-    assert g.curriculum[0].spawn_distance == [10.0, 30.0] and g.curriculum[2].spawn_distance is None
-    assert [s.penalty_scale for s in g.curriculum[:6]] == [0.0, 0.0, 0.25, 0.5, 0.5, 1.0]
-    assert (g.curriculum[3].reaction_s, g.curriculum[3].aim_error_deg) == (2.0, 4.0)
-    assert config.env.map_size == (200.0, 160.0)  # quickstart's other choices stay
+    assert all(isinstance(s, CurriculumStage) for s in g.curriculum) and len(g.curriculum) == 11
+    assert [s.opponent for s in g.curriculum] == ["bt_static"] * 6 + ["bt_easy"] * 3 + ["bt_medium", "bt_hard"]
+    assert [i for i, s in enumerate(g.curriculum) if s.floor] == [5, 8]
+    assert g.curriculum[0].spawn_distance == [10.0, 30.0] and g.curriculum[5].spawn_distance is None
+    # pinged and unpinged stages alternate (always pinged, the policy learns to wait for the ping)
+    assert [s.intel_ping_s for s in g.curriculum[:6]] == [2.0, 0.0, 10.0, 0.0, 10.0, 0.0]
+    assert [s.penalty_scale for s in g.curriculum[:9]] == [0.0] * 5 + [0.25, 0.5, 0.5, 1.0]
+    assert (g.curriculum[6].reaction_s, g.curriculum[6].aim_error_deg) == (2.0, 4.0)
+    assert config.env.map_size == (200.0, 160.0) and config.env.max_steps == 600  # quickstart's arena
 
 
 @pytest.mark.parametrize("stage, key", [

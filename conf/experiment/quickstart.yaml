@@ -4,10 +4,8 @@
 # target close by and pinged first, then farther, then a slowed bt_easy, bt_easy, bt_medium, bt_hard.
 # Watch curriculum/stage and curriculum/eval_win_rate in tensorboard.
 defaults:
-  - override /env: small
+  - override /env: quickstart
   - override /league: curriculum
   - override /algo: fast
   - override /scale: short
 experiment: quickstart
-env:
-  max_steps: 600   # 60-second bouts: time to search for a silent opponent on the small arena
