@@ -1388,10 +1388,12 @@ class ArenaCore:
         column_angles = 0.5 * math.radians(config.view_fov_deg) * (1.0 - (2.0 * np.arange(DEPTH_W) + 1.0) / DEPTH_W)
         self.column_dirs = np.stack([np.cos(column_angles), np.sin(column_angles)], axis=1)
         self.nav_path = np.zeros((n, MAX_PATH_CORNERS, 2))
-        # navmesh search: visits per agent of the search area's cells (the spawn region, or the map)
-        self.search_cells = np.zeros((0, 2))  # walkable cell centres of this match's search area
-        self.search_visits = np.zeros((n, 0), dtype=np.int64)
-        self._search_origin, self._search_shape = (0.0, 0.0), (0, 0)
+        # navmesh search over this match's search area (the spawn region, or the map), a grid of cells:
+        # their centres (ny, nx, 2), which are walkable, and each agent's visits (n, ny, nx)
+        self._search_key = None  # (x0, y0, nx, ny) of the grid below, reused while the area stays
+        self._search_centres = np.zeros((0, 0, 2))
+        self._search_walkable = np.zeros((0, 0), dtype=bool)
+        self._search_visits = np.zeros((n, 0, 0), dtype=np.int64)
         self.navmesh = Navmesh.for_map(arena_map) if config.nsrl.navmesh else None
         self.terminated = False
         self.truncated = False
@@ -1570,7 +1572,7 @@ class ArenaCore:
             self._navmesh_decisions(actions)
         died = step_kernel(st, self.world, actions, self.params, m.top, m.ground, m.blocked, cs, rand,
                            self.shots, self.n_shots, self.jitter, self.nav_path)
-        if self.search_cells.shape[0]:
+        if self._search_key is not None:
             self._mark_visited()
         if self.intel_ping_s > 0:
             self._intel_ping()
@@ -1631,7 +1633,7 @@ class ArenaCore:
             st[a, S_HEARD_T] = t
 
     def _start_search(self, region: int) -> None:
-        """The search area's walkable cell centres (``nsrl.search_cell_m`` apart), none visited yet."""
+        """The search area's grid of ``nsrl.search_cell_m`` cells, none visited yet."""
         if self.navmesh is None or not self.config.nsrl.navmesh_search:
             return
         if self.config.spawn_area == "map":
@@ -1640,43 +1642,40 @@ class ArenaCore:
             x0, y0, x1, y1 = self.regions[region]
         c = self.config.nsrl.search_cell_m
         nx, ny = max(1, int((x1 - x0) // c)), max(1, int((y1 - y0) // c))
-        key = (x0, y0, nx, ny)
-        if getattr(self, "_search_key", None) != key:  # the same region as the last match: reuse its cells
+        if self._search_key != (x0, y0, nx, ny):  # a new area: its cell centres and which are walkable
             xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
             ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
-            gx, gy = np.meshgrid(xs, ys)
-            centres = np.stack([gx.ravel(), gy.ravel()], axis=1)
-            walkable = np.array([not _blocked_at(self.map.blocked, self.cell_size, x, y) for x, y in centres], bool)
-            self._search_all = centres
-            self.search_cells = centres[walkable]
-            self._search_index = np.full(nx * ny, -1, np.int64)
-            self._search_index[walkable] = np.arange(int(walkable.sum()))
-            self._search_key = key
-        self._search_origin, self._search_shape = (x0, y0), (nx, ny)
-        self._search_size = ((x1 - x0) / nx, (y1 - y0) / ny)
-        self.search_visits = np.zeros((NUM_AGENTS, self.search_cells.shape[0]), dtype=np.int64)
+            self._search_centres = np.stack(np.meshgrid(xs, ys), axis=-1)
+            self._search_walkable = np.array([[not _blocked_at(self.map.blocked, self.cell_size, x, y)
+                                               for x, y in row] for row in self._search_centres], bool)
+            self._search_key = (x0, y0, nx, ny)
+            self._search_cell = ((x1 - x0) / nx, (y1 - y0) / ny)
+        self._search_visits = np.zeros((NUM_AGENTS, ny, nx), dtype=np.int64)
+
+    @property
+    def search_visits(self) -> np.ndarray:
+        """Visits of each agent to each walkable cell of the search area, ``(2, cells)``."""
+        return self._search_visits[:, self._search_walkable]
 
     def _mark_visited(self) -> None:
         """Each agent has visited the cell it stands in and the eight round it (it saw them on the way)."""
-        (x0, y0), (nx, ny), (w, h) = self._search_origin, self._search_shape, self._search_size
+        x0, y0, nx, ny = self._search_key
+        w, h = self._search_cell
         for a in range(NUM_AGENTS):
             i, j = int((self.state[a, S_X] - x0) // w), int((self.state[a, S_Y] - y0) // h)
-            for jj in range(max(j - 1, 0), min(j + 2, ny)):
-                for ii in range(max(i - 1, 0), min(i + 2, nx)):
-                    k = self._search_index[jj * nx + ii]
-                    if k >= 0:
-                        self.search_visits[a, k] += 1
+            self._search_visits[a, max(j - 1, 0):j + 2, max(i - 1, 0):i + 2] += 1
 
     def _search_goal(self, a: int):
         """Where agent a searches for an opponent it knows nothing of: the nearest of the search area's
-        least visited cells (both combatants spawn in the same region, so the search covers it)."""
-        if not self.search_cells.shape[0]:
+        least visited walkable cells (both combatants spawn in the same region, so the search covers it)."""
+        walkable = self._search_walkable
+        if not walkable.any():
             return None
-        visits = self.search_visits[a]
-        candidates = np.flatnonzero(visits == visits.min())
-        d = np.hypot(self.search_cells[candidates, 0] - self.state[a, S_X],
-                     self.search_cells[candidates, 1] - self.state[a, S_Y])
-        x, y = self.search_cells[candidates[int(np.argmin(d))]]
+        visits = np.where(walkable, self._search_visits[a], np.iinfo(np.int64).max)
+        least = visits == visits.min()
+        d = np.hypot(self._search_centres[..., 0] - self.state[a, S_X],
+                     self._search_centres[..., 1] - self.state[a, S_Y])
+        x, y = self._search_centres[np.unravel_index(np.argmin(np.where(least, d, np.inf)), d.shape)]
         return x, y
 
     def _navmesh_goal(self, a: int, request: int):

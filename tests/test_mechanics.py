@@ -13,17 +13,7 @@ from envs import spaces as sp
 from envs.actions import random_legal_actions
 
 from conftest import SMALL, flat_map, scenario
-
-
-def act(**heads) -> np.ndarray:
-    a = sp.NOOP_ACTION.copy()
-    for name, value in heads.items():
-        a[sp.HEAD_INDEX[name]] = value
-    return a
-
-
-def step(env, a0=None, a1=None):
-    return env.step({"player_0": act() if a0 is None else a0, "player_1": act() if a1 is None else a1})
+from test_physics import act, step
 
 
 def random_play(matches: int, seed: int = 0):
