@@ -5,14 +5,17 @@ The map is a grid of columns: each cell is solid from below up to
 Every ray is a 2-D DDA walk over the cells it crosses; within a cell the ray's
 height varies linearly, so "does the ray pass below the column's top" is exact.
 
-Perception rays (depth image, lidar) walk a pyramid of max-pooled grids:
-0.5 m cells near the agent, coarser cells further out (``*_LOD_DISTANCES``), as
-height-field "voxel space" renderers do. A coarse cell holds the tallest of
-the cells it covers, so far occluders are conservative (never see-through).
-Each depth-image column is resolved in one walk: rows are filled bottom-up as
-the walk passes the heights they look at.
+Perception rays (depth image, lidar) walk a pyramid of max-pooled copies of
+the grid ("maximum mipmaps", Tevs et al., *Maximum Mipmaps for Fast, Accurate,
+and Scalable Dynamic Height Field Rendering*, 2008): a cell of level k covers
+2**k base cells and holds the tallest of them. A ray that passes above a
+coarse cell's top all the way across it passes above everything inside, so it
+skips the cell whole; otherwise it steps down a level. Hits are only ever
+taken on the 0.5 m grid, so a perception ray sees what the plain walk sees,
+in fewer steps over open ground. Each depth-image column is resolved in one
+walk: rows are filled bottom-up as the walk passes the heights they look at.
 
-Shots and lines of sight always use the exact 0.5 m grid.
+Shots and lines of sight use the plain walk of the 0.5 m grid.
 """
 
 from __future__ import annotations
@@ -22,45 +25,37 @@ import math
 import numpy as np
 from numba import njit
 
-# Beyond each distance (metres) the perception walk moves to the next, twice
-# as coarse, level of the pyramid. The lidar ring has many more rays than the
-# image has columns and only needs to tell what is near, so it coarsens sooner.
-DEPTH_LOD_DISTANCES = (12.0, 24.0, 48.0, 1.0e9)
-LIDAR_LOD_DISTANCES = (4.0, 8.0, 16.0, 1.0e9)
-LOD_LEVELS = len(DEPTH_LOD_DISTANCES)
+# Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 32 m.
+PYRAMID_LEVELS = 7
+DEPTH_NEAR_M = 12.0
 _FAR = 1.0e30
+# A walk that steps down a level at distance t picks the child cell holding
+# the point at t + _NUDGE: the one the ray enters when t lies on a border.
+_NUDGE = 1.0e-6
 
 
-def build_pyramid(top: np.ndarray, kind: np.ndarray):
-    """Max-pooled copies of ``top`` (and the kind of the tallest cell) per level.
+def build_pyramid(top: np.ndarray):
+    """Max-pooled copies of ``top`` per level, packed into one flat array.
 
-    Level k has cells of ``2**k`` base cells. The levels are packed into flat
-    arrays (one array type, cheap to index in the hot loops): returns
-    ``(tops, kinds, levels)`` where level k occupies
+    Level k (cells of ``2**k`` base cells) occupies
     ``tops[levels[k, 0]:][: levels[k, 1] * levels[k, 2]]`` row-major with
-    ``levels[k, 1:3] = (ny, nx)``. Odd edges are padded with a very low height
-    so that padding never occludes.
+    ``levels[k, 1:3] = (ny, nx)``: one array type, cheap to index in the hot
+    loops. Odd edges are padded with a very low height, so padding never
+    occludes. Returns ``(tops, levels)``.
     """
-    t_levels, k_levels = [np.asarray(top, np.float32)], [np.asarray(kind, np.int8)]
-    for _ in range(1, LOD_LEVELS):
-        t, k = t_levels[-1], k_levels[-1]
-        py, px = t.shape[0] % 2, t.shape[1] % 2
-        t = np.pad(t, ((0, py), (0, px)), constant_values=-1.0e6)
-        k = np.pad(k, ((0, py), (0, px)))
+    t_levels = [np.asarray(top, np.float32)]
+    for _ in range(1, PYRAMID_LEVELS):
+        t = t_levels[-1]
+        t = np.pad(t, ((0, t.shape[0] % 2), (0, t.shape[1] % 2)), constant_values=-1.0e6)
         ny, nx = t.shape[0] // 2, t.shape[1] // 2
-        blocks_t = t.reshape(ny, 2, nx, 2).transpose(0, 2, 1, 3).reshape(ny, nx, 4)
-        blocks_k = k.reshape(ny, 2, nx, 2).transpose(0, 2, 1, 3).reshape(ny, nx, 4)
-        tallest = blocks_t.argmax(axis=2)[..., None]
-        t_levels.append(np.take_along_axis(blocks_t, tallest, 2)[..., 0])
-        k_levels.append(np.take_along_axis(blocks_k, tallest, 2)[..., 0])
-    levels = np.zeros((LOD_LEVELS, 3), np.int64)
+        t_levels.append(t.reshape(ny, 2, nx, 2).max(axis=(1, 3)))
+    levels = np.zeros((PYRAMID_LEVELS, 3), np.int64)
     offset = 0
     for i, t in enumerate(t_levels):
         levels[i] = offset, t.shape[0], t.shape[1]
         offset += t.size
     tops = np.concatenate([t.ravel() for t in t_levels]).astype(np.float32)
-    kinds = np.concatenate([k.ravel() for k in k_levels]).astype(np.int8)
-    return tops, kinds, levels
+    return tops, levels
 
 
 @njit(cache=True, inline="always")
@@ -81,16 +76,6 @@ def _dda_start(x, y, dx, dy, cs):
     else:
         step_y, t_max_y, t_dy = 0, _FAR, _FAR
     return ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy
-
-
-@njit(cache=True, inline="always")
-def _level_start(levels, level, cs0, x, y, dx, dy, t):
-    """A walk of pyramid level ``level`` resumed at distance t along the ray:
-    the level's offset and size, then the DDA state with distances from the ray's origin."""
-    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
-    ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _dda_start(
-        x + dx * t, y + dy * t, dx, dy, cs0 * (1 << level))
-    return base, ny, nx, ix, iy, step_x, step_y, t_max_x + t, t_max_y + t, t_dx, t_dy
 
 
 @njit(cache=True)
@@ -138,41 +123,121 @@ def line_of_sight(top, cs, x0, y0, z0, x1, y1, z1):
     return segment_hit(top, cs, x0, y0, z0, x1, y1, z1) > 1.0
 
 
+@njit(cache=True, inline="always")
+def _exits(ix, iy, cs, x, y, inv_dx, inv_dy):
+    """Distances along the ray (x, y) + t (dx, dy) at which it leaves cell
+    (ix, iy) of size cs across an x border and across a y border."""
+    if inv_dx > 0.0:
+        t_x = ((ix + 1) * cs - x) * inv_dx
+    elif inv_dx < 0.0:
+        t_x = (ix * cs - x) * inv_dx
+    else:
+        t_x = _FAR
+    if inv_dy > 0.0:
+        t_y = ((iy + 1) * cs - y) * inv_dy
+    elif inv_dy < 0.0:
+        t_y = (iy * cs - y) * inv_dy
+    else:
+        t_y = _FAR
+    return t_x, t_y
+
+
+@njit(cache=True, inline="always")
+def _inverse(d):
+    return 1.0 / d if d != 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _child(i, cs_child, p):
+    """Index of the child (half as wide) of cell i that holds coordinate p."""
+    return 2 * i + 1 if p >= (2 * i + 1) * cs_child else 2 * i
+
+
+@njit(cache=True, inline="always")
+def _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r):
+    """Fill the open rows that meet the opponent's body; returns the lowest row still open."""
+    d = max(opp_d, 0.05)
+    while r >= 0 and eye + d * tan_rows[r] <= opp_top:
+        out[r, col] = d * inv_cos_rows[r]
+        r -= 1
+    return r
+
+
 @njit(cache=True)
 def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
                  opp_d, opp_top, out, col):
-    """Fill ``out[:, col]`` with distances (m, capped at depth_range) along one
-    image column whose horizontal direction is (dx, dy).
+    """Fill ``out[:, col]`` with distances (m) along one image column whose
+    horizontal direction is (dx, dy); rows that see nothing within
+    ``depth_range`` (horizontally) read ``depth_range``.
 
     Row r looks at elevation tangent ``tan_rows[r]`` (row 0 at the top). The
     opponent, if this column's ray crosses its body at horizontal distance
     ``opp_d`` (< 0: it does not), is a column of height ``opp_top``.
     """
-    n_rows = tan_rows.shape[0]
-    r = n_rows - 1
-    t = 0.0
+    r = tan_rows.shape[0] - 1  # the lowest row not yet filled
+    ceiling = max(max_top, opp_top)
     opp_pending = opp_d >= 0.0
-    done = False
-    for level in range(LOD_LEVELS):
-        if done:
+    top_level = PYRAMID_LEVELS - 1
+    inv_dx, inv_dy = _inverse(dx), _inverse(dy)
+    step_x, step_y = (1 if inv_dx > 0.0 else -1), (1 if inv_dy > 0.0 else -1)
+    # leaving a cell towards +x leaves its parent too when its index is odd; towards -x, when even
+    last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
+    adx, ady = abs(inv_dx), abs(inv_dy)
+    # Near the eye the rows end one after the other on the ground: walk the
+    # base grid there, and climb the pyramid only beyond DEPTH_NEAR_M.
+    level, cs = 0, cs0
+    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+    ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
+    t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
+    t = 0.0
+    near = min(DEPTH_NEAR_M, depth_range)
+    while t < near:  # the plain walk of the base grid
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            t = depth_range
             break
-        t_end = min(DEPTH_LOD_DISTANCES[level], depth_range)
-        if t >= t_end:
+        h = tops[iy * nx + ix]
+        t_next = min(t_x, t_y, depth_range)
+        if opp_pending and opp_d <= t_next:
+            opp_pending = False
+            r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
+        d = max(t, 0.05)
+        while r >= 0 and eye + d * tan_rows[r] <= h:
+            out[r, col] = d * inv_cos_rows[r]
+            r -= 1
+        while r >= 0 and eye + t_next * tan_rows[r] <= h:
+            out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
+            r -= 1
+        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
+            t = depth_range
+            break
+        if t_x < t_y:
+            t = t_x
+            ix += step_x
+            t_x += cs * adx
+        else:
+            t = t_y
+            iy += step_y
+            t_y += cs * ady
+    while t < depth_range:  # the pyramid walk
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            break
+        h = tops[base + iy * nx + ix]
+        t_next = min(t_x, t_y, depth_range)
+        # The lowest open row is the lowest ray: if it stays above the cell's
+        # top all across the cell, so does every other row.
+        tan = tan_rows[r]
+        low = eye + (t if tan >= 0.0 else t_next) * tan
+        if h >= low and level > 0:
+            level, cs = level - 1, cs * 0.5
+            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            ix = _child(ix, cs, x + dx * (t + _NUDGE))
+            iy = _child(iy, cs, y + dy * (t + _NUDGE))
+            t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             continue
-        base, ny, nx, ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _level_start(
-            levels, level, cs0, x, y, dx, dy, t)
-        while t < t_end:
-            if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                done = True
-                break
-            t_next = min(t_max_x, t_max_y, t_end)
-            if opp_pending and opp_d <= t_next:
-                opp_pending = False
-                d = max(opp_d, 0.05)
-                while r >= 0 and eye + d * tan_rows[r] <= opp_top:
-                    out[r, col] = d * inv_cos_rows[r]
-                    r -= 1
-            h = tops[base + iy * nx + ix]
+        if opp_pending and opp_d <= t_next:
+            opp_pending = False
+            r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
+        if h >= low:  # a base cell the rows may hit: on its side, or from above
             d = max(t, 0.05)
             while r >= 0 and eye + d * tan_rows[r] <= h:
                 out[r, col] = d * inv_cos_rows[r]
@@ -180,53 +245,73 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
             while r >= 0 and eye + t_next * tan_rows[r] <= h:
                 out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
                 r -= 1
-            if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > max_top):
-                done = True
-                break
-            if t_max_x < t_max_y:
-                t = t_max_x
-                t_max_x += t_dx
-                ix += step_x
-            else:
-                t = t_max_y
-                t_max_y += t_dy
-                iy += step_y
+        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
+            break
+        # on to the next cell of this level, and up a level on leaving the parent
+        if t_x < t_y:
+            t = t_x
+            leaves_parent = (ix & 1) == last_x
+            ix += step_x
+            t_x += cs * adx
+        else:
+            t = t_y
+            leaves_parent = (iy & 1) == last_y
+            iy += step_y
+            t_y += cs * ady
+        if leaves_parent and level < top_level:
+            level, cs, ix, iy = level + 1, cs * 2.0, ix >> 1, iy >> 1
+            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     while r >= 0:
         out[r, col] = depth_range
         r -= 1
 
 
 @njit(cache=True)
-def lidar_ray(tops, kinds, levels, cs0, x, y, dx, dy, z, lidar_range, opp_d):
+def lidar_ray(tops, levels, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
     """Walk a horizontal ray at height z. Returns (distance, kind, top height);
     kind is the obstacle kind (0 for bare ground), -1 for the opponent (when
     its body is crossed at ``opp_d`` before anything else) and -2 for nothing
     within range."""
+    top_level = PYRAMID_LEVELS - 1
+    inv_dx, inv_dy = _inverse(dx), _inverse(dy)
+    step_x, step_y = (1 if inv_dx > 0.0 else -1), (1 if inv_dy > 0.0 else -1)
+    last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
+    adx, ady = abs(inv_dx), abs(inv_dy)
+    level, cs = top_level, cs0 * (1 << top_level)
+    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+    ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
+    t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
-    for level in range(LOD_LEVELS):
-        t_end = min(LIDAR_LOD_DISTANCES[level], lidar_range)
-        if t >= t_end:
+    while t < lidar_range:
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            break
+        if 0.0 <= opp_d <= t:
+            return opp_d, -1, 0.0
+        h = tops[base + iy * nx + ix]
+        if h > z:
+            if level == 0:
+                return t, kind[iy, ix], h
+            level, cs = level - 1, cs * 0.5
+            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            ix = _child(ix, cs, x + dx * (t + _NUDGE))
+            iy = _child(iy, cs, y + dy * (t + _NUDGE))
+            t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             continue
-        base, ny, nx, ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy = _level_start(
-            levels, level, cs0, x, y, dx, dy, t)
-        while t < t_end:
-            if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-                if 0.0 <= opp_d:
-                    return opp_d, -1, 0.0
-                return lidar_range, -2, 0.0
-            if 0.0 <= opp_d <= t:
-                return opp_d, -1, 0.0
-            h = tops[base + iy * nx + ix]
-            if h > z:
-                return t, kinds[base + iy * nx + ix], h
-            if t_max_x < t_max_y:
-                t = t_max_x
-                t_max_x += t_dx
-                ix += step_x
-            else:
-                t = t_max_y
-                t_max_y += t_dy
-                iy += step_y
+        if t_x < t_y:
+            t = t_x
+            leaves_parent = (ix & 1) == last_x
+            ix += step_x
+            t_x += cs * adx
+        else:
+            t = t_y
+            leaves_parent = (iy & 1) == last_y
+            iy += step_y
+            t_y += cs * ady
+        if leaves_parent and level < top_level:
+            level, cs, ix, iy = level + 1, cs * 2.0, ix >> 1, iy >> 1
+            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     if 0.0 <= opp_d < lidar_range:
         return opp_d, -1, 0.0
     return lidar_range, -2, 0.0

@@ -1062,7 +1062,7 @@ def _render_depth(st, prm, tops, levels, cs, a, parts, D, tan_rows, inv_cos, col
 
 
 @njit(cache=True)
-def _cast_lidar(st, prm, tops, kinds, levels, ground, cs, a, parts, L, ldist, lkind, lheight):
+def _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, L, ldist, lkind, lheight):
     """The lidar ring; keeps each ray's distance, kind and obstacle height for the env vector."""
     b = 1 - a
     x, y, z = st[a, S_X], st[a, S_Y], st[a, S_Z]
@@ -1077,7 +1077,7 @@ def _cast_lidar(st, prm, tops, kinds, levels, ground, cs, a, parts, L, ldist, lk
         od = -1.0
         if st[b, S_ALIVE] > 0 and parts[PART_HEAD, 3] > lz and parts[PART_LEGS, 2] < lz:
             od = ray_disc(x, y, dx, dy, tcx, tcy, 0.3)
-        d, kd, ht = lidar_ray(tops, kinds, levels, cs, x, y, dx, dy, lz, lr, od)
+        d, kd, ht = lidar_ray(tops, levels, kind, cs, x, y, dx, dy, lz, lr, od)
         ldist[i], lkind[i] = d, kd
         lheight[i] = ht - ground_at(ground, cs, x + dx * d, y + dy * d) if kd > 0 else 0.0
         L[i, 0] = min(d / lr, 1.0)
@@ -1265,7 +1265,7 @@ def _write_masks(st, world, prm, a, M):
 
 
 @njit(cache=True)
-def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, obst_h2, ground2, cs, track, prev_action,
+def observe_kernel(st, world, prm, top, tops, levels, kind, ground, blocked, obst_h2, ground2, cs, track, prev_action,
                    regions, basic, opp, env, depth, lidar, masks, max_steps, lidar_kind, lidar_dist_height, column_dirs,
                    nav_path):
     """Write every agent's observation vectors, images and masks."""
@@ -1280,7 +1280,7 @@ def observe_kernel(st, world, prm, top, tops, kinds, levels, ground, blocked, ob
         body_parts(st, 1 - a, parts)
         known, kx, ky, kz = _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, opp[a], parts)
         _render_depth(st, prm, tops, levels, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs)
-        _cast_lidar(st, prm, tops, kinds, levels, ground, cs, a, parts, lidar[a], lidar_dist_height[0], lidar_kind,
+        _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[0], lidar_kind,
                     lidar_dist_height[1])
         _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, regions, a, env[a],
                      lidar_dist_height[0], lidar_kind, lidar_dist_height[1], known, kx, ky, kz)
@@ -1358,7 +1358,7 @@ class ArenaCore:
         self.map = arena_map
         cs = arena_map.cell_size
         self.cell_size = cs
-        self.tops, self.kinds, self.levels = build_pyramid(arena_map.top, arena_map.kind)
+        self.tops, self.levels = build_pyramid(arena_map.top)
         self.obstacle_height_2m, self.ground_2m = _pool_local_grids(arena_map.top, arena_map.ground, 4)
         self.regions = spawn_regions(arena_map.width, arena_map.height)
         self.params = self._params(config, arena_map)
@@ -1693,7 +1693,7 @@ class ArenaCore:
 
     def _observe(self) -> None:
         m = self.map
-        observe_kernel(self.state, self.world, self.params, m.top, self.tops, self.kinds, self.levels, m.ground, m.blocked,
+        observe_kernel(self.state, self.world, self.params, m.top, self.tops, self.levels, m.kind, m.ground, m.blocked,
                        self.obstacle_height_2m, self.ground_2m, self.cell_size, self.track, self.prev_action,
                        self.regions, self.basic, self.opponent, self.env, self.depth, self.lidar, self.masks,
                        self.config.max_steps, self.lidar_kind, self.lidar_dist_height,

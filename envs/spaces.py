@@ -346,7 +346,15 @@ def markdown() -> str:
               f"360 * i / {LIDAR_RAYS} degrees (0 forward, counter-clockwise), level 0.5 m above the feet; "
               "distance / range (1 = nothing hit); hit kind (index in OBSTACLE_KINDS + 1) / "
               f"{len(OBSTACLE_KINDS) + 1}, 1 for the opponent, 0 for nothing or bare ground; obstacle height / 10 m.",
-              ""]
+              "", "## Accuracy of the rays", "",
+              "Depth and lidar rays find their hits on the map's 0.5 m height grid at every range (a max-pooled "
+              "pyramid only lets them skip open ground). Measured against an independent 1 cm ray march over "
+              "random standing poses on the default map (`tests/test_perception_accuracy.py`), median errors "
+              "are 3 mm (lidar) and 2 mm (depth); 99.97% of lidar rays are within 0.5 m out to `lidar_range` (the "
+              "rest clip a cell's corner that the march steps over) with no false hits; 99.99% of depth pixels "
+              "are within 2% of the distance out to `depth_range` (all of those beyond 48 m); no open-sky pixel "
+              "reads a hit, "
+              "and no ray sees through a wall.", ""]
     return "\n".join(lines)
 
 

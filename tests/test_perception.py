@@ -20,8 +20,9 @@ def test_depth_image_shows_a_wall_at_its_distance():
     env.core.place(0, 40.0, 40.0, yaw=0.0)
     env.core.place(1, 10.0, 70.0)
     depth = env.core.depth[0] * env.config.depth_range
-    # beyond 12 m the walk reads 1 m cells: the face is found within a cell
-    assert depth[EYE_ROWS, CENTRE_COLUMNS] == pytest.approx(19.7, abs=1.0)
+    # the face (59.7 m) rasterises to the 0.5 m cell border at 59.5 m, and the
+    # walk finds it there at any range (hits are taken on the 0.5 m grid)
+    assert depth[EYE_ROWS, CENTRE_COLUMNS] == pytest.approx(19.5, abs=0.02)
     # the top rows look over the 4 m wall to the sky
     assert env.core.depth[0][0, CENTRE_COLUMNS].min() == 1.0
 
