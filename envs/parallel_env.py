@@ -191,7 +191,7 @@ class ArenaParallelEnv(ParallelEnv):
             action = actions[agent]
             # fast path: an integer array of the right shape inside every head's range
             if not (isinstance(action, np.ndarray) and action.dtype.kind in "iu" and action.shape == self._sizes.shape
-                    and (action >= 0).all() and (action < self._sizes).all()):
+                    and ((action >= 0) & (action < self._sizes)).all()):
                 action = self._parse(agent, action)
             staged[i] = action
         self._actions[:] = staged
@@ -235,10 +235,9 @@ class ArenaParallelEnv(ParallelEnv):
         """Per-step facts for measurement, as fixed-shape numbers (TorchRL turns
         every info key into a spec): see INFO_KEYS."""
         c = self.core
-        n = c.n_shots[i]
-        shots = np.zeros(c.shots.shape[1:], np.float32)
-        if n:
-            shots[:n] = c.shots[i, :n]
+        n = int(c.n_shots[i])
+        shots = c.shots[i].astype(np.float32)
+        shots[n:] = 0.0
         return {
             "reward_terms": c.reward_terms[i].astype(np.float32),
             "position": c.state[i, :3].astype(np.float32),
@@ -246,7 +245,7 @@ class ArenaParallelEnv(ParallelEnv):
             "ammo": int(c.state[i, S_MAG]),
             "region": c.region,
             "shots": shots,
-            "num_shots": int(n),
+            "num_shots": n,
             "hits": _hits_by_part(shots[:n]),
             "kill": winner == i,
             "winner": -1 if winner is None else winner,
@@ -268,11 +267,8 @@ class ArenaParallelEnv(ParallelEnv):
 
 def _hits_by_part(shots: np.ndarray) -> np.ndarray:
     """Rounds that hit each body part (PART_NAMES order) this step."""
-    hits = np.zeros(len(PART_NAMES), np.int64)
-    for part in shots[:, 6]:
-        if part >= 0:
-            hits[int(part)] += 1
-    return hits
+    parts = shots[:, 6]
+    return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
 
 def _is_number(value: Any) -> bool:

@@ -27,6 +27,8 @@ from numba import njit
 
 # Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 32 m.
 PYRAMID_LEVELS = 7
+# Near the eye the depth rows end one after the other on the ground: there the
+# depth walk takes the base grid plainly, and climbs the pyramid only beyond.
 DEPTH_NEAR_M = 12.0
 _FAR = 1.0e30
 # A walk that steps down a level at distance t picks the child cell holding
@@ -183,8 +185,6 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
     # leaving a cell towards +x leaves its parent too when its index is odd; towards -x, when even
     last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
     adx, ady = abs(inv_dx), abs(inv_dy)
-    # Near the eye the rows end one after the other on the ground: walk the
-    # base grid there, and climb the pyramid only beyond DEPTH_NEAR_M.
     level, cs = 0, cs0
     base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))

@@ -1265,6 +1265,18 @@ def _write_masks(st, world, prm, a, M):
 
 
 @njit(cache=True)
+def mark_visited_kernel(st, visits, x0, y0, w, h):
+    """Each agent has visited the search cell it stands in and the eight round
+    it (it saw them on the way): visits is (agents, ny, nx) over cells w x h from (x0, y0)."""
+    ny, nx = visits.shape[1], visits.shape[2]
+    for a in range(visits.shape[0]):
+        i, j = int(math.floor((st[a, S_X] - x0) / w)), int(math.floor((st[a, S_Y] - y0) / h))
+        for jj in range(max(j - 1, 0), min(j + 2, ny)):
+            for ii in range(max(i - 1, 0), min(i + 2, nx)):
+                visits[a, jj, ii] += 1
+
+
+@njit(cache=True)
 def observe_kernel(st, world, prm, top, tops, levels, kind, ground, blocked, obst_h2, ground2, cs, track, prev_action,
                    regions, basic, opp, env, depth, lidar, masks, max_steps, lidar_kind, lidar_dist_height, column_dirs,
                    nav_path):
@@ -1658,12 +1670,9 @@ class ArenaCore:
         return self._search_visits[:, self._search_walkable]
 
     def _mark_visited(self) -> None:
-        """Each agent has visited the cell it stands in and the eight round it (it saw them on the way)."""
-        x0, y0, nx, ny = self._search_key
+        x0, y0, _, _ = self._search_key
         w, h = self._search_cell
-        for a in range(NUM_AGENTS):
-            i, j = int((self.state[a, S_X] - x0) // w), int((self.state[a, S_Y] - y0) // h)
-            self._search_visits[a, max(j - 1, 0):j + 2, max(i - 1, 0):i + 2] += 1
+        mark_visited_kernel(self.state, self._search_visits, x0, y0, w, h)
 
     def _search_goal(self, a: int):
         """Where agent a searches for an opponent it knows nothing of: the nearest of the search area's
@@ -1718,10 +1727,10 @@ class ArenaCore:
 
     def winner(self) -> int | None:
         """Index of the agent that won, or None (running or a draw)."""
+        if not self.terminated:
+            return None
         alive = self.state[:, S_ALIVE] > 0
-        if self.terminated and alive.sum() == 1:
-            return int(np.flatnonzero(alive)[0])
-        return None
+        return int(np.flatnonzero(alive)[0]) if alive.sum() == 1 else None
 
     def shot_events(self, a: int) -> list[dict]:
         return [dict(zip(SHOT_FIELDS, row.tolist())) for row in self.shots[a, : self.n_shots[a]]]
