@@ -96,6 +96,10 @@ PARTS = np.array([
     [[0.00, 0.32, 0.13, 0.85], [0.00, 0.30, 0.25, 0.25], [0.00, 0.25, 0.20, -0.55]],
 ])
 EYE_HEIGHT = np.array([1.62, 0.98, 0.28])
+# Points along the prone body's axis, from the legs' centre to the head's, at
+# most 0.25 m apart: with the blocked grid's clearance (AGENT_RADIUS, 0.4 m)
+# round each, no obstacle comes within the body's radius of the axis.
+PRONE_AXIS = np.linspace(PARTS[ST_PRONE, PART_LEGS, 3], PARTS[ST_PRONE, PART_HEAD, 3], 7)
 LEAN_OFFSET = 0.35  # metres sideways for eye, head and torso
 STEP_LIFT_LIDAR = 0.5  # the lidar ring is cast this high above the feet
 MAX_SHOTS_PER_STEP = 8
@@ -214,6 +218,21 @@ def _blocked_at(blocked, cs, x, y):
     if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
         return True
     return blocked[iy, ix]
+
+
+@njit(cache=True)
+def body_fits(blocked, cs, x, y, yaw, posture):
+    """Whether a body of this posture may lie at (x, y) facing yaw. Upright,
+    the body is its centre (the blocked grid keeps it AGENT_RADIUS from
+    obstacles); prone, it is a capsule along the view from the legs to the
+    head, every point of its axis kept as clear as a centre."""
+    if posture != ST_PRONE:
+        return not _blocked_at(blocked, cs, x, y)
+    c, s = math.cos(yaw), math.sin(yaw)
+    for o in PRONE_AXIS:
+        if _blocked_at(blocked, cs, x + c * o, y + s * o):
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -372,11 +391,14 @@ def _spread(st, a, prm):
 
 
 @njit(cache=True)
-def _decide(st, world, a, act, prm):
+def _decide(st, world, a, act, prm, blocked, cs):
     """Apply one agent's decision: aim, posture, special, desired velocity."""
     t = world[W_TIME]
-    # aim: the body faces the barrel
+    # aim: the body faces the barrel; a prone body turns only where it fits
     dyaw = YAW_DELTAS[act[sp.H_GUN_YAW]]
+    if (dyaw != 0.0 and st[a, S_POSTURE] == ST_PRONE
+            and not body_fits(blocked, cs, st[a, S_X], st[a, S_Y], st[a, S_YAW] + dyaw, ST_PRONE)):
+        dyaw = 0.0
     st[a, S_YAW] = _wrap(st[a, S_YAW] + dyaw)
     lim = prm[P_PITCH_LIMIT]
     if act[sp.H_GUN_PITCH] == sp.PITCH_LEVEL:
@@ -400,6 +422,8 @@ def _decide(st, world, a, act, prm):
                 st[a, S_POSTURE] = ST_STAND
         else:
             new = want  # POSTURE_STAND/CROUCH/PRONE share values with ST_*
+            if new == ST_PRONE and not body_fits(blocked, cs, st[a, S_X], st[a, S_Y], st[a, S_YAW], ST_PRONE):
+                new = cur  # no room to lie down facing this way
             if new != cur:
                 if t - st[a, S_LAST_POSTURE_T] < 1.0:
                     st[a, S_POSTURE_SPAM] = 1.0
@@ -692,7 +716,7 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             st[a, c] = 0.0
         n_shot[a] = 0
     for a in range(NUM_AGENTS):
-        jitter_out[a] = _decide(st, world, a, actions[a], prm)
+        jitter_out[a] = _decide(st, world, a, actions[a], prm, blocked, cs)
 
     n_sub = int(prm[P_SUBSTEPS])
     dt = prm[P_DT] / n_sub
@@ -717,12 +741,13 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
                 nx, ny = x, y  # bodies keep apart: the step that would overlap the other's is not taken
                 st[a, S_BLOCKED] = 1.0
             if nx != x or ny != y:
-                if not _blocked_at(blocked, cs, nx, ny):
+                yaw, posture = st[a, S_YAW], int(st[a, S_POSTURE])
+                if body_fits(blocked, cs, nx, ny, yaw, posture):
                     st[a, S_X], st[a, S_Y] = nx, ny
-                elif not _blocked_at(blocked, cs, nx, y):
+                elif body_fits(blocked, cs, nx, y, yaw, posture):
                     st[a, S_X] = nx
                     st[a, S_BLOCKED] = 1.0
-                elif not _blocked_at(blocked, cs, x, ny):
+                elif body_fits(blocked, cs, x, ny, yaw, posture):
                     st[a, S_Y] = ny
                     st[a, S_BLOCKED] = 1.0
                 else:
@@ -1216,7 +1241,7 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
 
 
 @njit(cache=True)
-def _write_masks(st, world, prm, a, M):
+def _write_masks(st, world, prm, a, M, blocked, cs):
     """The legal values of every head in agent a's state."""
     pitch = st[a, S_PITCH]
     posture = int(st[a, S_POSTURE])
@@ -1253,6 +1278,13 @@ def _write_masks(st, world, prm, a, M):
             M[H_OFFSETS[sp.H_POSTURE] + v] = 1 if v == sp.POSTURE_JUMP else 0
     elif posture == ST_PRONE:
         M[H_OFFSETS[sp.H_POSTURE] + sp.POSTURE_JUMP] = 0
+    if posture == ST_PRONE:  # the turns that would swing the body into an obstacle
+        for v in range(YAW_DELTAS.shape[0]):
+            if YAW_DELTAS[v] != 0.0 and not body_fits(blocked, cs, st[a, S_X], st[a, S_Y],
+                                                      st[a, S_YAW] + YAW_DELTAS[v], ST_PRONE):
+                M[H_OFFSETS[sp.H_GUN_YAW] + v] = 0
+    elif not airborne and not body_fits(blocked, cs, st[a, S_X], st[a, S_Y], st[a, S_YAW], ST_PRONE):
+        M[H_OFFSETS[sp.H_POSTURE] + sp.POSTURE_PRONE] = 0  # no room to lie down facing this way
     if posture == ST_PRONE or airborne:
         M[H_OFFSETS[sp.H_LEAN] + sp.LEAN_LEFT] = 0
         M[H_OFFSETS[sp.H_LEAN] + sp.LEAN_RIGHT] = 0
@@ -1299,7 +1331,7 @@ def observe_kernel(st, world, prm, top, tops, levels, kind, ground, blocked, obs
         for v in (basic[a], opp[a], env[a]):
             for i in range(v.shape[0]):
                 v[i] = _clip(v[i], -1.0, 1.0)
-        _write_masks(st, world, prm, a, masks[a])
+        _write_masks(st, world, prm, a, masks[a], blocked, cs)
 
 
 @njit(cache=True)
@@ -1562,6 +1594,9 @@ class ArenaCore:
             raise ValueError(f"place: ({x:g}, {y:g}) is inside an obstacle or off the walkable map")
         if posture not in (ST_STAND, ST_CROUCH, ST_PRONE):
             raise ValueError(f"place: posture={posture!r}, expected 0 stand, 1 crouch or 2 prone")
+        if not body_fits(self.map.blocked, self.cell_size, x, y, yaw, posture):
+            raise ValueError(f"place: a prone body at ({x:g}, {y:g}) facing {math.degrees(yaw):g} degrees "
+                             "reaches into an obstacle")
         st = self.state
         st[a, S_X], st[a, S_Y] = x, y
         st[a, S_Z] = ground_at(self.map.ground, self.cell_size, x, y)

@@ -57,7 +57,8 @@ HEADS: tuple[Head, ...] = (
     Head(
         "gun_yaw",
         tuple(f"yaw_{d:+g}" for d in GUN_YAW_DELTAS_DEG),
-        "barrel yaw change, GUN_YAW_DELTAS_DEG; the body faces the barrel",
+        "barrel yaw change, GUN_YAW_DELTAS_DEG; the body faces the barrel (prone, the turns that would swing "
+        "the body into an obstacle are masked)",
     ),
     Head(
         "gun_pitch",
@@ -84,7 +85,9 @@ HEADS: tuple[Head, ...] = (
         tuple(f"dir_{a:g}" for a in MOTION_ANGLES_DEG) + ("none",),
         "atomic move direction relative to the view, MOTION_ANGLES_DEG, or none",
     ),
-    Head("posture", ("stand", "crouch", "prone", "jump"), "body posture; jump is a hop from standing"),
+    Head("posture", ("stand", "crouch", "prone", "jump"),
+         "body posture; jump is a hop from standing; prone lies along the view, a capsule from legs to head "
+         "kept clear of obstacles, and is masked where it does not fit"),
     Head("lean", ("none", "left", "right"), "lean the upper body sideways round a corner"),
     Head("special", ("none", "ads", "reload"),
          "aim down sights this step, or start a reload (legal once the magazine is down to "

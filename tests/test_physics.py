@@ -88,7 +88,8 @@ def sp_torso():
 def test_a_prone_target_behind_low_cover_cannot_be_hit(rules):
     env = scenario(flat_map([box("low_wall", 49.0, 40.0, 0.2, 3.0, 0.9)]), nsrl={"shooting_rules": rules})
     env.core.place(0, 40.0, 40.0)
-    env.core.place(1, 50.2, 40.0, yaw=math.pi, posture=sim.ST_PRONE)
+    # lying close behind it, head first (the prone body keeps its head out of the wall's clearance)
+    env.core.place(1, 50.9, 40.0, yaw=math.pi, posture=sim.ST_PRONE)
     assert env.core.state[0, sim.S_VISIBLE] == 0.0
     hits = 0
     for pitch_height in np.linspace(0.0, 0.6, 12):
@@ -242,3 +243,79 @@ def test_simultaneous_kills_are_a_draw_not_a_win_for_the_first_index():
     assert all(terms.values())
     assert infos["player_0"]["winner"] == -1
     assert infos["player_0"]["reward_terms"][sim.REWARD_TERMS.index("draw")] == env.config.rewards.draw
+
+
+# -- the prone body: a capsule along the view, kept out of obstacles ----------
+
+def _head_in_obstacle(env, a: int) -> bool:
+    from envs.sim import PART_HEAD, body_parts
+    parts = np.empty((3, 5))
+    body_parts(env.core.state, a, parts)
+    x, y = parts[PART_HEAD, 0], parts[PART_HEAD, 1]
+    m = env.arena_map
+    ix, iy = m.cell_of(x, y)
+    return bool(m.kind[iy, ix] > 0)
+
+
+def test_lying_down_facing_a_wall_is_masked_and_refused():
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]))
+    env.core.place(0, 48.3, 40.0, yaw=0.0)  # the centre is clear, the head would be in the wall
+    env.core.place(1, 10.0, 10.0)
+    prone = sp.HEAD_OFFSETS[sp.H_POSTURE] + sp.POSTURE_PRONE
+    assert env.core.masks[0, prone] == 0
+    step(env, act(posture=sp.POSTURE_PRONE))  # sent anyway
+    assert env.core.state[0, sim.S_POSTURE] == sim.ST_STAND
+    # facing away from the wall there is room
+    env.core.place(0, 48.3, 40.0, yaw=math.pi)
+    assert env.core.masks[0, prone] == 1
+    step(env, act(posture=sp.POSTURE_PRONE))
+    assert env.core.state[0, sim.S_POSTURE] == sim.ST_PRONE
+    with pytest.raises(ValueError, match="prone body"):
+        env.core.place(0, 48.3, 40.0, yaw=0.0, posture=sim.ST_PRONE)
+
+
+def test_a_prone_body_crawling_into_a_wall_stops_with_its_head_outside():
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]))
+    env.core.place(0, 45.0, 40.0, yaw=0.0, posture=sim.ST_PRONE)
+    env.core.place(1, 10.0, 10.0)
+    for _ in range(150):
+        step(env, act(posture=sp.POSTURE_PRONE, move_type=sp.MOVE_RUN, motion=0))
+        assert not _head_in_obstacle(env, 0)
+    x = env.core.state[0, sim.S_X]
+    assert 47.5 < x < 48.5  # stopped short by the head, not by the centre (which could go on to 49.0)
+    assert env.core.depth[0].max() > 0.0  # the eye is out of the wall: the image is not all zeros
+
+
+def test_a_prone_body_cannot_turn_into_a_wall():
+    env = scenario(flat_map([box("wall", 50, 40, 0.3, 10, 3)]))
+    env.core.place(0, 48.3, 40.0, yaw=math.pi, posture=sim.ST_PRONE)
+    env.core.place(1, 10.0, 10.0)
+    left_45 = sp.HEAD_OFFSETS[sp.H_GUN_YAW] + sp.GUN_YAW_DELTAS_DEG.index(45.0)
+    for _ in range(6):  # turn by 45 degrees again and again: from facing away, round towards the wall
+        step(env, act(gun_yaw=sp.GUN_YAW_DELTAS_DEG.index(45.0), posture=sp.POSTURE_PRONE))
+        assert not _head_in_obstacle(env, 0)
+    # it stopped at -45 degrees: facing the wall (0) the head would be in it, and that turn is masked
+    assert sim._wrap(env.core.state[0, sim.S_YAW]) == pytest.approx(-math.pi / 4)
+    assert env.core.masks[0, left_45] == 0
+
+
+def test_random_play_never_puts_a_prone_head_inside_an_obstacle():
+    env = parallel_env(**SMALL)
+    rng = np.random.default_rng(3)
+    obs, _ = env.reset(seed=3)
+    prone_steps = 0
+    for _ in range(3000):
+        masks = np.stack([obs[a]["head_masks"] for a in env.agents])
+        acts = random_legal_actions(rng, masks)
+        acts[:, sp.H_FIRE] = 0
+        # lie down whenever allowed, and crawl
+        can_lie = masks[:, sp.HEAD_OFFSETS[sp.H_POSTURE] + sp.POSTURE_PRONE] > 0
+        acts[can_lie, sp.H_POSTURE] = sp.POSTURE_PRONE
+        obs, *_ = env.step({a: acts[i] for i, a in enumerate(env.agents)})
+        for a in range(2):
+            if env.core.state[a, sim.S_POSTURE] == sim.ST_PRONE:
+                prone_steps += 1
+                assert not _head_in_obstacle(env, a)
+        if not env.agents:
+            obs, _ = env.reset()
+    assert prone_steps > 2000
