@@ -74,8 +74,8 @@ NUM_AGENTS = 2
  # last step (radians; -1 when the target was not visible), for the aim shaping
  S_NOISE_R, S_AIM_PREV,
  # where the agent stood when the last step began, for the navigation reward's own-motion term
- S_PREV_X, S_PREV_Y) = range(78)
-NUM_STATE = 78
+ S_PREV_X, S_PREV_Y) = range(78)  # unpacking fails at import unless the count matches the names
+NUM_STATE = S_PREV_Y + 1  # derived: a column added at the end moves it, nothing else to update
 NEVER = -1.0e9  # timestamp of something that has not happened
 
 # -- world scalars ----------------------------------------------------------
@@ -124,7 +124,7 @@ NUM_SHOT_FIELDS = len(SHOT_FIELDS)
  P_VIEW_RANGE, P_DEPTH_RANGE, P_LIDAR_RANGE, P_MAP_W, P_MAP_H, P_MAX_TOP, P_AIR_TIME, P_NAVMESH, P_RULES,
  P_SLICE, P_NAV_LIMIT, P_CONF_ANGLE, P_BURST_GAP, P_TRUE_TARGET, P_ENGAGE_ANGLE, P_RELOAD_BELOW, P_STEP_WALK,
  P_STEP_RUN, P_STEP_SPRINT, P_STEP_CROUCH_F, P_STEP_PRONE_F, P_CONF_SPREAD, P_SEARCH) = range(56)
-NUM_PARAMS = 56
+NUM_PARAMS = P_SEARCH + 1
 
 YAW_DELTAS = np.radians(np.array(sp.GUN_YAW_DELTAS_DEG))
 PITCH_DELTAS = np.radians(np.array(sp.GUN_PITCH_DELTAS_DEG))
