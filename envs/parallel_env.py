@@ -187,13 +187,18 @@ class ArenaParallelEnv(ParallelEnv):
             missing = [a for a in self.agents if a not in actions]
             raise ValueError(f"no action for agent(s) {missing}; every live agent acts each step")
         staged = self._staged
+        fast = True
         for i, agent in enumerate(self.possible_agents):
             action = actions[agent]
-            # fast path: an integer array of the right shape inside every head's range
-            if not (isinstance(action, np.ndarray) and action.dtype.kind in "iu" and action.shape == self._sizes.shape
-                    and ((action >= 0) & (action < self._sizes)).all()):
-                action = self._parse(agent, action)
-            staged[i] = action
+            if isinstance(action, np.ndarray) and action.dtype.kind in "iu" and action.shape == self._sizes.shape:
+                staged[i] = action
+            else:
+                fast = False
+                staged[i] = self._parse(agent, action)
+        # fast path, both agents in one check: as unsigned, a negative value is out of range too
+        if fast and not (staged.view(np.uint64) < self._sizes).all():
+            for i, agent in enumerate(self.possible_agents):
+                self._parse(agent, actions[agent])  # raises, naming the agent and the head
         self._actions[:] = staged
 
     def _parse(self, agent: str, action: Any) -> np.ndarray:
