@@ -1,6 +1,7 @@
 """Evaluation matches of any player against an opponent, with 95% intervals.
 
     python -m league.evaluate PLAYER [--opponent bt_easy] [--matches 100] [--map-size W H] [--max-steps N]
+                              [--replays DIR]
 
 PLAYER is ``random``, a BT level (``bt_medium``), ``policy:<weights file>[@<model preset>][:greedy]``,
 ``onnx:<exported .onnx>[:greedy]`` (``python -m league.export``),
@@ -8,7 +9,8 @@ or a training run's directory: then every checkpoint of the run is played in
 turn, giving the win rate over training (a curve; ``--plot`` draws it), in the
 arena the run trained in (its map, timeout and NSRL rules; ``--map-size`` and
 ``--max-steps`` override them). Matches cycle over the eight spawn regions and
-alternate spawn slots.
+alternate spawn slots. ``--replays DIR`` saves every match's replay there
+(``docs/replays.md``; ``python -m league.watch`` draws one).
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from league.players import PlayerFactory, make_player_factory
 
 
 def evaluate_player(player: PlayerFactory, opponent: PlayerFactory, matches: int, seed: int = 0,
-                    **env_overrides) -> MatchResults:
-    return play_matches(player, opponent, seeds=range(seed, seed + matches), **env_overrides)
+                    replays: str | Path | None = None, **env_overrides) -> MatchResults:
+    return play_matches(player, opponent, seeds=range(seed, seed + matches), replays=replays, **env_overrides)
 
 
 def describe(name: str, results: MatchResults) -> str:
@@ -78,6 +80,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="default: a run's own, else 1000 400")
     parser.add_argument("--max-steps", type=int, default=None, help="default: a run's own, else 1500")
     parser.add_argument("--plot", default=None, help="with a run directory: write the win-rate curve here")
+    parser.add_argument("--replays", default=None, metavar="DIR",
+                        help="save every match's replay here (a run directory: one folder per checkpoint)")
     args = parser.parse_args(argv)
     if args.matches < 1:
         parser.error("--matches must be at least 1")
@@ -91,7 +95,8 @@ def main(argv: list[str] | None = None) -> None:
         arena = make_config(run_config(run_dir).env, **overrides)
         curve = []
         for frames, player in run_checkpoints(run_dir):
-            results = evaluate_player(player, opponent, args.matches, args.seed, config=arena)
+            replays = None if args.replays is None else Path(args.replays) / f"frames_{frames}"
+            results = evaluate_player(player, opponent, args.matches, args.seed, config=arena, replays=replays)
             print(describe(f"{run_dir.name} at {frames} frames", results), flush=True)
             curve.append((frames, results.wins + 0.5 * results.draws, results.matches))
         if not curve:
@@ -101,8 +106,11 @@ def main(argv: list[str] | None = None) -> None:
             print(f"wrote {args.plot}")
         return
     arena = make_config(**{"max_steps": 1500, **overrides})
-    results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, config=arena)
+    results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, config=arena,
+                              replays=args.replays)
     print(describe(f"{args.player} vs {args.opponent}", results))
+    if args.replays:
+        print(f"replays in {Path(args.replays).resolve()}")
 
 
 if __name__ == "__main__":

@@ -12,11 +12,14 @@ in odd ones, flipped every other round of the regions (when there is an even
 number of them), so every region is played from both sides. The players are
 reset at every match with seeds drawn from the match's seed, so the results
 are a pure function of the factories, seeds, regions and arena config.
+``replays=DIR`` saves every match's replay there (``league.replay``,
+``docs/replays.md``) as ``match_<index>_seed_<seed>.npz``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -112,12 +115,14 @@ def player_seed(match_seed: int, player: int) -> int:
 
 def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[int],
                  regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
-                 env: ArenaParallelEnv | None = None, **env_overrides) -> MatchResults:
+                 env: ArenaParallelEnv | None = None, replays: str | Path | None = None,
+                 **env_overrides) -> MatchResults:
     """Play one match per seed between a player from each factory.
 
     ``env`` reuses an arena (its config and map); otherwise one is built from
     ``env_overrides`` (``envs.parallel_env`` keywords such as ``map_size``,
-    ``max_steps``). Returns every match's record and the totals."""
+    ``max_steps``). ``replays``: a directory to save each match's replay in.
+    Returns every match's record and the totals."""
     regions = tuple(int(r) for r in regions)
     if not regions:
         raise ValueError("play_matches: regions is empty; give at least one spawn region 0..7")
@@ -133,25 +138,38 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
         # number of them: every region is played from both sides.
         flip = index // len(regions) if len(regions) % 2 == 0 else 0
         side_a = (index + flip) % 2 if swap_sides else 0
-        records.append(_play_one(env, players, names, index, int(seed), region, side_a))
+        replay = None if replays is None else Path(replays) / f"match_{index:04d}_seed_{int(seed)}.npz"
+        records.append(_play_one(env, players, names, index, int(seed), region, side_a, replay))
     return MatchResults(tuple(records))
 
 
 def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, region: int,
-              side_a: int) -> MatchRecord:
+              side_a: int, replay: Path | None = None) -> MatchRecord:
     agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
     for k, player in enumerate(players):
         player.reset(player_seed(seed, k))
-    obs, infos = env.reset(seed=seed, options={"region": region})
+    options = {"region": region}
+    obs, infos = env.reset(seed=seed, options=options)
+    recorder = None
+    if replay is not None:
+        from league.replay import ReplayRecorder
+
+        by_agent = (players[A], players[B]) if side_a == 0 else (players[B], players[A])
+        recorder = ReplayRecorder(env, seed, options, (names[A], names[B]) if side_a == 0 else (names[B], names[A]),
+                                  index)
     shots, hits = [0, 0], [0, 0]
     while env.agents:
         actions = {agents[k]: players[k].act(obs[agents[k]]) for k in (A, B)}
         obs, _, _, _, infos = env.step(actions)
+        if recorder is not None:
+            recorder.record(np.stack([actions[agent] for agent in AGENTS]), by_agent)
         for k in (A, B):
             info = infos[agents[k]]
             shots[k] += info["num_shots"]
             hits[k] += int(info["hits"].sum())
     winner_agent = infos[AGENTS[0]]["winner"]
     winner = DRAW if winner_agent < 0 else (A if AGENTS[winner_agent] == agents[A] else B)
+    if recorder is not None:
+        recorder.finish(None if winner_agent < 0 else int(winner_agent)).save(replay)
     return MatchRecord(index=index, seed=seed, region=region, players=names, side_a=side_a, winner=winner,
                        length=env.core.step_count, shots=(shots[A], shots[B]), hits=(hits[A], hits[B]))
