@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from envs import spaces as sp
+from envs.arena_map import ArenaMap
 from envs.sim import S_ALIVE, S_NAV_I, S_NAV_N, S_NAV_RUNNING, S_X, S_Y, S_YAW, ArenaCore
 
 PIXELS_PER_METRE_MAX = 2.0
@@ -30,26 +31,32 @@ assert len(KIND_COLOURS) == len(sp.OBSTACLE_KINDS) + 1
 _background_cache: dict[int, tuple[np.ndarray, float]] = {}
 
 
+def map_picture(m: ArenaMap, scale: float) -> np.ndarray:
+    """The map from above at ``scale`` pixels per metre, (H, W, 3) uint8, north up: ground shaded by
+    height, obstacles coloured by kind (KIND_COLOURS)."""
+    w_px, h_px = max(int(m.width * scale), 1), max(int(m.height * scale), 1)
+    # nearest-cell sampling, y flipped so north is up
+    xs = np.minimum(((np.arange(w_px) + 0.5) / scale / m.cell_size).astype(int), m.kind.shape[1] - 1)
+    ys = np.minimum(((np.arange(h_px)[::-1] + 0.5) / scale / m.cell_size).astype(int), m.kind.shape[0] - 1)
+    kind = m.kind[np.ix_(ys, xs)]
+    ground = m.ground[np.ix_(ys, xs)]
+    g = (ground - ground.min()) / max(float(np.ptp(ground)), 1e-6)
+    img = np.empty((h_px, w_px, 3), np.uint8)
+    img[..., 0] = (150 + 40 * g).astype(np.uint8)
+    img[..., 1] = (175 + 40 * g).astype(np.uint8)
+    img[..., 2] = (120 + 30 * g).astype(np.uint8)
+    solid = kind > 0
+    img[solid] = KIND_COLOURS[kind[solid]]
+    return img
+
+
 def _background(core: ArenaCore) -> tuple[np.ndarray, float]:
     key = id(core.map)
     if key not in _background_cache:
         m = core.map
         scale = min(PIXELS_PER_METRE_MAX, MAX_WIDTH_PX / m.width)
-        w_px, h_px = max(int(m.width * scale), 1), max(int(m.height * scale), 1)
-        # nearest-cell sampling, y flipped so north is up
-        xs = np.minimum(((np.arange(w_px) + 0.5) / scale / m.cell_size).astype(int), m.kind.shape[1] - 1)
-        ys = np.minimum(((np.arange(h_px)[::-1] + 0.5) / scale / m.cell_size).astype(int), m.kind.shape[0] - 1)
-        kind = m.kind[np.ix_(ys, xs)]
-        ground = m.ground[np.ix_(ys, xs)]
-        g = (ground - ground.min()) / max(float(np.ptp(ground)), 1e-6)
-        img = np.empty((h_px, w_px, 3), np.uint8)
-        img[..., 0] = (150 + 40 * g).astype(np.uint8)
-        img[..., 1] = (175 + 40 * g).astype(np.uint8)
-        img[..., 2] = (120 + 30 * g).astype(np.uint8)
-        solid = kind > 0
-        img[solid] = KIND_COLOURS[kind[solid]]
         _background_cache.clear()
-        _background_cache[key] = (img, scale)
+        _background_cache[key] = (map_picture(m, scale), scale)
     return _background_cache[key]
 
 
