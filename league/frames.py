@@ -168,7 +168,7 @@ class FrameRenderer:
             angles = yaw + np.linspace(-self.fov / 2, self.fov / 2, 13)
             cone = CONE_RANGE_M * scale
             points = [(sx[a], sy[a])] + list(zip(sx[a] + cone * np.cos(angles), sy[a] - cone * np.sin(angles)))
-            draw.polygon(points, fill=_rgba(AGENT_COLOURS[a], 38), outline=_rgba(AGENT_COLOURS[a], 90))
+            draw.polygon(points, fill=_rgba(AGENT_COLOURS[a], 30), outline=_rgba(AGENT_COLOURS[a], 90))
         for a in range(2):  # navmesh paths ahead
             corners = r.path(t, a)
             if len(corners):
@@ -209,7 +209,7 @@ class FrameRenderer:
         colour = tuple(int(c) for c in AGENT_COLOURS[a]) if alive else DEAD_COLOUR
         yaw = float(st[f["yaw"]])
         c, s = math.cos(yaw), -math.sin(yaw)  # screen y points down
-        radius = max(0.45 * scale, 7 * u)
+        radius = max(0.45 * scale, 9 * u)
         if not alive:
             d = radius
             draw.line([(x - d, y - d), (x + d, y + d)], fill=colour, width=max(3, round(3 * u)))

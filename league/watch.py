@@ -78,8 +78,9 @@ def write(replay: Replay, out: Path, view: str = "follow", start_s: float = 0.0,
 
     fps = 1.0 / (replay.dt * every)
     if suffix == ".mp4":
-        writer = imageio.get_writer(out, format="FFMPEG", fps=fps, codec="libx264", quality=7,
-                                    macro_block_size=8, ffmpeg_log_level="error")
+        # veryfast: 16 frames/s drawn and encoded on one core, against 10 at x264's default preset
+        writer = imageio.get_writer(out, format="FFMPEG", fps=fps, codec="libx264", quality=7, macro_block_size=8,
+                                    ffmpeg_log_level="error", ffmpeg_params=["-preset", "veryfast"])
     else:
         writer = imageio.get_writer(out, format="GIF", duration=1000.0 / fps, loop=0)
     with writer:

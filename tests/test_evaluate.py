@@ -47,7 +47,7 @@ def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
                                                "counters": {"frames": 256, "updates": 1}}, 1, keep=5)
     arenas = []
     monkeypatch.setattr(evaluate, "play_matches",
-                        lambda a, b, seeds, config: arenas.append(config) or _results(1, 0, 0))
+                        lambda a, b, seeds, config, replays: arenas.append(config) or _results(1, 0, 0))
     main([str(tmp_path), "--matches", "1"])
     main([str(tmp_path), "--matches", "1", "--max-steps", "40"])
     assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
