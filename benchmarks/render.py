@@ -20,7 +20,7 @@ from pathlib import Path
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from league.frames import FrameRenderer
-from league.replay import arena_for
+from league.replay import arena_map_for
 from league.watch import play_and_record, write
 
 
@@ -40,7 +40,7 @@ def main() -> None:
     megabytes = (scratch / "match.npz").stat().st_size / 1e6
     print(f"replay: {replay.steps} decisions, {megabytes:.2f} MB ({megabytes / (replay.steps / 600):.2f} MB per "
           f"minute of match); {replay.meta['outcome']}")
-    arena_map = arena_for(replay).core.map
+    arena_map = arena_map_for(replay)
     for view in ("follow", "map"):
         renderer = FrameRenderer(replay, arena_map, size, view)
         renderer.frame(0)

@@ -333,11 +333,3 @@ class FrameRenderer:
             draw.text((x + 16 * u, y), name, font=small, fill=(255, 255, 255))
             x += w
 
-
-def frames(replay: Replay, arena_map: ArenaMap, size=(1280, 720), view: str = "follow", start: int = 0,
-           end: int | None = None, every: int = 1):
-    """The frames of a replay from start to end (inclusive), every ``every``-th."""
-    renderer = FrameRenderer(replay, arena_map, size, view)
-    end = replay.steps if end is None else min(end, replay.steps)
-    for t in range(start, end + 1, every):
-        yield renderer.frame(t)

@@ -235,18 +235,26 @@ def _depth_bytes(depth: np.ndarray) -> np.ndarray:
     return np.round(np.clip(depth, 0.0, 1.0) * DEPTH_LEVELS).astype(np.uint8)
 
 
-def arena_for(replay: Replay):
-    """A fresh env in the replay's arena (config and map); the map file must still be where it was."""
-    from envs import parallel_env
+def arena_map_for(replay: Replay):
+    """The replay's map, built again from its config (a generated map) or read from its file."""
+    from envs import make_config
+    from envs.parallel_env import build_map
 
     map_file = replay.meta["map"]["file"]
     if map_file and not Path(map_file).is_file():
         raise ReplayError(f"the replay's map file {map_file} is missing")
-    env = parallel_env(config=replay.meta["config"])
-    if env.core.map.content_hash() != replay.meta["map"]["content_hash"]:
+    arena_map = build_map(make_config(replay.meta["config"]))
+    if arena_map.content_hash() != replay.meta["map"]["content_hash"]:
         raise ReplayError("the replay's map differs from the one its config builds now (a changed map file or "
                           "map generator)")
-    return env
+    return arena_map
+
+
+def arena_for(replay: Replay):
+    """A fresh env in the replay's arena: its config and map."""
+    from envs import parallel_env
+
+    return parallel_env(config=replay.meta["config"], arena_map=arena_map_for(replay))
 
 
 def resimulate(replay: Replay) -> Replay:

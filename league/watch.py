@@ -26,7 +26,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from league.replay import Replay, ReplayError, arena_for
+from league.replay import Replay, ReplayError, arena_map_for
 
 FORMATS = (".mp4", ".gif", ".html", ".png")
 GIF_SIZE = (640, 360)
@@ -57,7 +57,7 @@ def write(replay: Replay, out: Path, view: str = "follow", start_s: float = 0.0,
     if suffix not in FORMATS:
         raise ValueError(f"{out}: unknown output format {suffix!r}; expected one of {', '.join(FORMATS)}")
     out.parent.mkdir(parents=True, exist_ok=True)
-    arena_map = arena_for(replay).core.map
+    arena_map = arena_map_for(replay)
     if suffix == ".html":
         from league.viewer import write_viewer
 

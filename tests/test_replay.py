@@ -1,12 +1,14 @@
 """league.replay: what a replay holds, that it replays, and what bad files get."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from league.evaluate import main as evaluate_main
 from league.match import play_matches
 from league.players import make_player_factory
-from league.replay import AGENT_FIELDS, Replay, ReplayError, resimulate
+from league.replay import AGENT_FIELDS, Replay, ReplayError, arena_map_for, resimulate
 
 SMALL = dict(map_size=(200.0, 160.0), max_steps=100)
 
@@ -99,3 +101,13 @@ def test_a_five_minute_match_replay_is_under_2_mb(tmp_path):
                            combatant={"max_health": 1e9})
     assert results.records[0].length == 3000
     assert (tmp_path / "match_0000_seed_1.npz").stat().st_size < 2_000_000
+
+
+def test_a_replay_whose_map_is_gone_or_changed_is_refused_by_name(fight):
+    _, replay = fight
+    moved = dataclasses.replace(replay, meta={**replay.meta, "map": {**replay.meta["map"], "file": "/no/such/map.npz"}})
+    with pytest.raises(ReplayError, match="map file /no/such/map.npz is missing"):
+        arena_map_for(moved)
+    changed = dataclasses.replace(replay, meta={**replay.meta, "map": {**replay.meta["map"], "content_hash": "0" * 64}})
+    with pytest.raises(ReplayError, match="map differs"):
+        resimulate(changed)

@@ -10,7 +10,7 @@ from envs.render import AGENT_COLOURS
 from league.frames import FrameRenderer, camera_track
 from league.match import play_matches
 from league.players import make_player_factory
-from league.replay import Replay, arena_for
+from league.replay import Replay, arena_map_for
 from league.watch import main, write
 
 
@@ -26,7 +26,7 @@ def fight(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def arena_map(fight):
-    return arena_for(fight[1]).core.map
+    return arena_map_for(fight[1])
 
 
 def near(pixels: np.ndarray, colour, tolerance: float = 40.0) -> np.ndarray:
@@ -98,13 +98,15 @@ def test_the_page_is_one_self_contained_file(fight, tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["missing.npz"], "no such replay file"),
+    (["bt_easy"], "no such replay; to play a new match, name an --opponent"),
     (["bt_easy", "--opponent", "no_such_player", "--out", "x.png"], "unknown player 'no_such_player'"),
 ])
 def test_bad_input_gets_a_one_line_message(argv, message, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as e:
         main(argv)
-    assert message in str(e.value) and "\n" not in str(e.value)
+    said = str(e.value) if e.value.code != 2 else capsys.readouterr().err.strip().splitlines()[-1]
+    assert message in said and "\n" not in said
 
 
 def test_a_corrupt_replay_or_an_unknown_format_is_refused(tmp_path, fight, capsys):
