@@ -84,6 +84,20 @@ def heads_text(action: np.ndarray) -> list[str]:
             f"posture {names[6]}  lean {names[7]}  {names[8]}"]
 
 
+def stance_text(st: np.ndarray, f: dict[str, int]) -> str:
+    """Posture, lean, ADS and sight of one agent's frame row, e.g. "crouch  lean left  ADS  sees the enemy"."""
+    if st[f["alive"]] <= 0:
+        return "dead"
+    words = ["in the air" if st[f["airborne"]] > 0 else POSTURE_NAMES[int(st[f["posture"]])]]
+    if int(st[f["lean"]]):
+        words.append(f"lean {LEAN_NAMES[int(st[f['lean']])]}")
+    if st[f["ads"]] > 0:
+        words.append("ADS")
+    if st[f["sees_other"]] > 0:
+        words.append("sees the enemy")
+    return "  ".join(words)
+
+
 class FrameRenderer:
     """Frames of one replay at a given size; ``view="follow"`` (the camera track) or ``"map"`` (all of it)."""
 
@@ -178,7 +192,7 @@ class FrameRenderer:
                 d = 4 * u
                 draw.ellipse((px[-1] - d, py[-1] - d, px[-1] + d, py[-1] + d), fill=_rgba(PATH_COLOURS[a], 255))
         for a in range(2):  # line of sight
-            if st[a, f["sees_other"]] > 0:
+            if st[a, f["sees_other"]] > 0 and st[a, f["alive"]] > 0:
                 b = 1 - a
                 draw.line([(sx[a], sy[a]), (sx[b], sy[b])], fill=_rgba(AGENT_COLOURS[a], 200),
                           width=max(1, round(1.5 * u)))
@@ -242,14 +256,18 @@ class FrameRenderer:
             y0 = round(10 * u)
             self._draw_panel(draw, a, t, x0, y0, panel_w, line, font, bold, small)
             self._draw_depth(img, draw, a, t, small)
-        # the clock
-        text = f"{clock(r.time(t))} / {clock(self.duration)}   step {t}"
+        # the clock, and the outcome under it at the end
+        lines = [f"{clock(r.time(t))} / {clock(self.duration)}   step {t}"]
         if t == r.steps:
-            text += f"   {r.meta['outcome']}"
-        w = draw.textlength(text, font=bold)
-        x = (self.width - w) / 2
-        draw.rectangle((x - 8 * u, 8 * u, x + w + 8 * u, 8 * u + line + 8 * u), fill=(0, 0, 0, 170))
-        draw.text((x, 12 * u), text, font=bold, fill=(255, 255, 255))
+            lines.append(r.meta["outcome"])
+        y = 8 * u
+        for k, text in enumerate(lines):
+            face = bold if k == 0 else font
+            w = draw.textlength(text, font=face)
+            x = (self.width - w) / 2
+            draw.rectangle((x - 8 * u, y, x + w + 8 * u, y + line + 6 * u), fill=(0, 0, 0, 170))
+            draw.text((x, y + 3 * u), text, font=face, fill=(255, 255, 255))
+            y += line + 8 * u
         self._draw_scale_bar(draw, scale, small)
         self._draw_legend(draw, small)
 
@@ -273,13 +291,7 @@ class FrameRenderer:
                                                                         if reload_left > 0 else "")
         draw.text((x, y), ammo, font=font, fill=(255, 255, 255))
         y += line
-        stance = "in the air" if st[f["airborne"]] > 0 else POSTURE_NAMES[int(st[f["posture"]])]
-        extras = [f"lean {LEAN_NAMES[int(st[f['lean']])]}"] if int(st[f["lean"]]) else []
-        if st[f["ads"]] > 0:
-            extras.append("ADS")
-        if st[f["sees_other"]] > 0:
-            extras.append("sees the enemy")
-        draw.text((x, y), "  ".join([stance] + extras), font=font, fill=(255, 255, 255))
+        draw.text((x, y), stance_text(st, f), font=font, fill=(255, 255, 255))
         y += line
         branch = r.branch_name(t, a)
         if branch:
