@@ -31,6 +31,7 @@ DEAD_COLOUR = (70, 70, 70)
 CONE_RANGE_M = 40.0  # the view cone is drawn this far; the agent sees up to view_range
 MIN_VIEW_M = 50.0  # the follow camera shows at least this many metres across
 CAMERA_MARGIN_M = 15.0  # and this much round both agents
+MIN_MARGIN_M = 3.0  # ... and, however fast they part, never less than this
 CAMERA_SMOOTHING = 0.08  # per frame, forward and backward (no lag): the camera glides instead of jumping
 TRACER_FRAMES = 3  # a tracer fades over this many frames, a hit marker over twice as many
 POSTURE_NAMES = ("stand", "crouch", "prone")
@@ -56,8 +57,10 @@ def camera_track(replay: Replay, aspect: float) -> np.ndarray:
         view = track[order]
         for t in range(1, len(view)):
             view[t] += (1.0 - CAMERA_SMOOTHING) * (view[t - 1] - view[t])
-    track[:, 2] = np.exp(track[:, 2])
-    return track.astype(np.float64)
+    # smoothing may lag a sudden parting: never narrower than what keeps both agents in the frame
+    reach = np.maximum(np.abs(x - track[:, :1]).max(1), np.abs(y - track[:, 1:2]).max(1) * aspect)
+    track[:, 2] = np.minimum(np.maximum(np.exp(track[:, 2]), 2 * reach + 2 * MIN_MARGIN_M * aspect), widest)
+    return track
 
 
 @lru_cache(maxsize=4)

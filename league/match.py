@@ -154,9 +154,9 @@ def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, regi
     if replay is not None:
         from league.replay import ReplayRecorder
 
-        by_agent = (players[A], players[B]) if side_a == 0 else (players[B], players[A])
-        recorder = ReplayRecorder(env, seed, options, (names[A], names[B]) if side_a == 0 else (names[B], names[A]),
-                                  index)
+        order = (A, B) if side_a == 0 else (B, A)  # the players by agent
+        by_agent = tuple(players[k] for k in order)
+        recorder = ReplayRecorder(env, seed, options, tuple(names[k] for k in order), index)
     shots, hits = [0, 0], [0, 0]
     while env.agents:
         actions = {agents[k]: players[k].act(obs[agents[k]]) for k in (A, B)}

@@ -143,9 +143,9 @@ class Replay:
 class ReplayRecorder:
     """Collects one match's frames while it is played; ``finish`` gives the ``Replay``.
 
-    ``begin`` right after the env's reset, ``record`` after every step (with the
-    actions just taken and the players, whose ``active_branch`` is kept when
-    they have one), ``finish`` once the match is over."""
+    Made right after the env's reset (frame 0); ``record`` after every step, with
+    the actions just taken and the players (a player's ``active_branch`` is kept
+    when it has one); ``finish`` once the match is over."""
 
     def __init__(self, env, seed: int, reset_options: dict, players: tuple[str, str], index: int = 0):
         self.env = env
@@ -196,8 +196,7 @@ class ReplayRecorder:
         """``winner``: the agent that won, or None for a draw."""
         meta = {**self.meta, "steps": len(self._actions), "winner_agent": -1 if winner is None else int(winner),
                 "branches": list(self._branches)}
-        winner_name = "draw" if winner is None else meta["players"][winner]
-        meta["outcome"] = winner_name if winner is None else f"{winner_name} (player_{winner}) won"
+        meta["outcome"] = "draw" if winner is None else f"{meta['players'][winner]} (player_{winner}) won"
         starts = np.cumsum([0] + [len(p) for p in self._paths]).astype(np.int32)
         corners = np.concatenate(self._paths).astype(np.float32) if self._paths else np.zeros((0, 2), np.float32)
         shots = (np.concatenate(self._shots) if self._shots else np.zeros((0, len(SHOT_COLUMNS)), np.float32))
