@@ -34,12 +34,12 @@ def near(pixels: np.ndarray, colour, tolerance: float = 40.0) -> np.ndarray:
 
 
 def test_a_replay_becomes_an_mp4_with_one_1280x720_frame_per_decision(fight, tmp_path):
-    path, replay = fight
-    out = write(replay, tmp_path / "match.mp4")
+    _, replay = fight
+    out = write(replay, tmp_path / "match.mp4", start_s=5.0)
     with imageio.get_reader(out) as reader:
         frames = [frame for frame in reader]
         fps = reader.get_meta_data()["fps"]
-    assert len(frames) == replay.steps + 1 and frames[0].shape == (720, 1280, 3) and fps == pytest.approx(10.0)
+    assert len(frames) == replay.steps + 1 - 50 and frames[0].shape == (720, 1280, 3) and fps == pytest.approx(10.0)
 
 
 def test_a_gif_clip_is_640x360_at_every_other_decision_of_the_chosen_span(fight, tmp_path):
