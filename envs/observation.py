@@ -10,10 +10,9 @@ import numpy as np
 from numba import njit
 
 from envs import spaces as sp
-from envs.body import _blocked_at, _clip, _edge_distance, _local, _wrap, body_parts, eye_position, ground_at, ray_body
+from envs.body import _clip, _edge_distance, _local, _wrap, body_parts, eye_position, ground_at, ray_body
 from envs.layout import *  # noqa: F403 (the state layout is every kernel's vocabulary)
 from envs.masks import _write_masks
-from envs.perception import _cast_lidar, _render_depth
 from envs.raycast import line_of_sight
 
 
@@ -217,11 +216,10 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
         O[O_COMBAT_T] = (t - world[W_FIGHT_START]) / 60.0
     O[O_HEARD_COUNT] = st[a, S_HEARD_COUNT] / 10.0
 
-    return known_t > NEVER / 2, kx, ky, kz
 
 
 @njit(cache=True)
-def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, regions, a, E, ldist, lkind, lheight, known, kx, ky, kz):
+def _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, E, ldist, lkind, lheight):
     """Surroundings: local grids, cover, bounds, terrain."""
     w, h = prm[P_MAP_W], prm[P_MAP_H]
     x, y, z = st[a, S_X], st[a, S_Y], st[a, S_Z]
@@ -290,48 +288,11 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
     else:
         E[E_CLEAR] = 1.0
     E[E_IN_OPEN] = 1.0 if best_d > 10.0 else 0.0
-    # cover from the threat: just behind the nearest obstacle of each sector, hidden from the
-    # last known position when the line from there to the threat is blocked within 10 m
-    st[a, S_COVER_FOUND] = 0.0
-    if known:
-        best_c = math.inf
-        tz = kz + EYE_HEIGHT[ST_STAND]
-        for s in range(sp.COVER_SECTORS):
-            sd, si = lr, -1
-            for i in range(s * per_sector, (s + 1) * per_sector):
-                if lkind[i] > 0 and ldist[i] < sd:
-                    sd, si = ldist[i], i
-            if si < 0 or sd > 30.0:
-                continue
-            ang = yaw + LIDAR_ANGLES[si]
-            hx, hy = x + math.cos(ang) * sd, y + math.sin(ang) * sd
-            ux, uy = kx - hx, ky - hy
-            un = math.sqrt(ux * ux + uy * uy)
-            if un < 1e-6:
-                continue
-            ux, uy = ux / un, uy / un
-            cx, cy = hx - ux * 1.0, hy - uy * 1.0
-            if _blocked_at(blocked, cs, cx, cy):
-                continue
-            cz = ground_at(ground, cs, cx, cy) + EYE_HEIGHT[ST_CROUCH]
-            reach = min(10.0, un + 1.0)
-            tzz = cz + (tz - cz) * reach / (un + 1.0)
-            # hidden means every surface point hidden (part_point): the crouched body's silhouette edges too,
-            # a torso's radius to either side of the line to the threat
-            exposed = False
-            for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
-                sx, sy = cx - uy * side, cy + ux * side
-                if line_of_sight(top, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
-                    exposed = True
-                    break
-            if exposed:
-                continue
-            cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
-            if cd < best_c:
-                best_c = cd
-                f, l = _local(yaw, cx - x, cy - y)
-                E[E_COVER], E[E_COVER + 1], E[E_COVER + 2], E[E_COVER + 3] = f / 50.0, l / 50.0, cd / 50.0, 1.0
-                st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+    # cover from the threat, as perception found it (sense_kernel)
+    if st[a, S_COVER_FOUND] > 0:
+        f, l = _local(yaw, st[a, S_COVER_X] - x, st[a, S_COVER_Y] - y)
+        cd = math.sqrt(f * f + l * l)
+        E[E_COVER], E[E_COVER + 1], E[E_COVER + 2], E[E_COVER + 3] = f / 50.0, l / 50.0, cd / 50.0, 1.0
     E[E_BOUNDS_L] = min(_edge_distance(x, y, cyaw, syaw, w, h) / 100.0, 1.0)
     E[E_BOUNDS_L + 1] = min(_edge_distance(x, y, -syaw, cyaw, w, h) / 100.0, 1.0)
     E[E_BOUNDS_L + 2] = min(_edge_distance(x, y, -cyaw, -syaw, w, h) / 100.0, 1.0)
@@ -350,25 +311,20 @@ def _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, reg
 
 
 @njit(cache=True)
-def observe_kernel(st, world, prm, top, tops, levels, kind, ground, blocked, obst_h2, ground2, cs, track, prev_action,
-                   regions, basic, opp, env, depth, lidar, masks, max_steps, lidar_kind, lidar_dist_height, column_dirs,
-                   nav_path):
-    """Write every agent's observation vectors, images and masks."""
+def observe_kernel(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, track, prev_action, regions, basic, opp,
+                   env, masks, max_steps, lidar_kind, lidar_dist_height, nav_path):
+    """Write every agent's observation vectors and masks from the state and
+    what ``sense_kernel`` cast (the images, the lidar's hits); writes no state."""
     parts = np.empty((3, 5))
-    tan_rows = np.empty(DEPTH_H)
-    inv_cos = np.empty(DEPTH_H)
     for a in range(NUM_AGENTS):
         basic[a, :] = 0.0
         opp[a, :] = 0.0
         env[a, :] = 0.0
         _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, basic[a], max_steps, nav_path[a])
         body_parts(st, 1 - a, parts)
-        known, kx, ky, kz = _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, opp[a], parts)
-        _render_depth(st, prm, tops, levels, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs)
-        _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[0], lidar_kind,
-                    lidar_dist_height[1])
-        _observe_env(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, regions, a, env[a],
-                     lidar_dist_height[0], lidar_kind, lidar_dist_height[1], known, kx, ky, kz)
+        _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, opp[a], parts)
+        _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, env[a],
+                     lidar_dist_height[a, 0], lidar_kind[a], lidar_dist_height[a, 1])
         for v in (basic[a], opp[a], env[a]):
             for i in range(v.shape[0]):
                 v[i] = _clip(v[i], -1.0, 1.0)

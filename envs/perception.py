@@ -1,5 +1,6 @@
 """What each agent perceives: the opponent's visibility and the memory of it
-(``perceive_kernel``), the first-person depth image and the lidar ring."""
+(``perceive_kernel``); the rays each agent casts, the first-person depth image
+and the lidar ring, and the cover they show (``sense_kernel``)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import numpy as np
 from numba import njit
 
 from envs import spaces as sp
-from envs.body import _clip, _wrap, body_parts, eye_position, ground_at, part_in_sight
+from envs.body import _blocked_at, _clip, _wrap, body_parts, eye_position, ground_at, part_in_sight
 from envs.layout import *  # noqa: F403 (the state layout is every kernel's vocabulary)
-from envs.raycast import depth_column, lidar_ray, ray_disc
+from envs.raycast import depth_column, lidar_ray, line_of_sight, ray_disc
 
 
 @njit(cache=True)
@@ -99,3 +100,81 @@ def _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, L, ldist, lki
         L[i, 0] = min(d / lr, 1.0)
         L[i, 1] = 1.0 if kd == -1 else (kd / LIDAR_KIND_SCALE if kd > 0 else 0.0)
         L[i, 2] = _clip(lheight[i] / 10.0, 0.0, 1.0)
+
+
+@njit(cache=True)
+def known_threat(st, a):
+    """Where agent a last knew the opponent to be: the newer of where it was
+    seen and where it was heard, as (known, x, y, z)."""
+    known_t, kx, ky, kz = NEVER, st[a, S_X], st[a, S_Y], st[a, S_Z]
+    if st[a, S_SEEN_EVER] > 0:
+        known_t, kx, ky, kz = st[a, S_SEEN_T], st[a, S_SEEN_X], st[a, S_SEEN_Y], st[a, S_SEEN_Z]
+    if st[a, S_HEARD_T] > NEVER / 2 and st[a, S_HEARD_T] > known_t:
+        known_t, kx, ky, kz = st[a, S_HEARD_T], st[a, S_HEARD_X], st[a, S_HEARD_Y], st[a, S_HEARD_Z]
+    return known_t > NEVER / 2, kx, ky, kz
+
+
+@njit(cache=True)
+def _find_cover(st, prm, top, ground, blocked, cs, a, ldist, lkind):
+    """Cover from the threat (S_COVER_*): just behind the nearest obstacle of
+    each lidar sector, hidden from the last known position when the line from
+    there to the threat is blocked within 10 m; the nearest such spot."""
+    x, y = st[a, S_X], st[a, S_Y]
+    yaw = st[a, S_YAW]
+    lr = prm[P_LIDAR_RANGE]
+    per_sector = sp.LIDAR_RAYS // sp.COVER_SECTORS
+    known, kx, ky, kz = known_threat(st, a)
+    st[a, S_COVER_FOUND] = 0.0
+    if known:
+        best_c = math.inf
+        tz = kz + EYE_HEIGHT[ST_STAND]
+        for s in range(sp.COVER_SECTORS):
+            sd, si = lr, -1
+            for i in range(s * per_sector, (s + 1) * per_sector):
+                if lkind[i] > 0 and ldist[i] < sd:
+                    sd, si = ldist[i], i
+            if si < 0 or sd > 30.0:
+                continue
+            ang = yaw + LIDAR_ANGLES[si]
+            hx, hy = x + math.cos(ang) * sd, y + math.sin(ang) * sd
+            ux, uy = kx - hx, ky - hy
+            un = math.sqrt(ux * ux + uy * uy)
+            if un < 1e-6:
+                continue
+            ux, uy = ux / un, uy / un
+            cx, cy = hx - ux * 1.0, hy - uy * 1.0
+            if _blocked_at(blocked, cs, cx, cy):
+                continue
+            cz = ground_at(ground, cs, cx, cy) + EYE_HEIGHT[ST_CROUCH]
+            reach = min(10.0, un + 1.0)
+            tzz = cz + (tz - cz) * reach / (un + 1.0)
+            # hidden means every surface point hidden (part_point): the crouched body's silhouette edges too,
+            # a torso's radius to either side of the line to the threat
+            exposed = False
+            for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
+                sx, sy = cx - uy * side, cy + ux * side
+                if line_of_sight(top, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
+                    exposed = True
+                    break
+            if exposed:
+                continue
+            cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
+            if cd < best_c:
+                best_c = cd
+                st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+
+
+@njit(cache=True)
+def sense_kernel(st, prm, tops, levels, kind, top, ground, blocked, cs, depth, lidar, lidar_kind, lidar_dist_height,
+                 column_dirs):
+    """Cast every agent's rays: the depth image, the lidar ring (with each
+    ray's hit kept for the env vector), and the cover they show."""
+    parts = np.empty((3, 5))
+    tan_rows = np.empty(DEPTH_H)
+    inv_cos = np.empty(DEPTH_H)
+    for a in range(NUM_AGENTS):
+        body_parts(st, 1 - a, parts)
+        _render_depth(st, prm, tops, levels, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs)
+        _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[a, 0],
+                    lidar_kind[a], lidar_dist_height[a, 1])
+        _find_cover(st, prm, top, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a])

@@ -33,12 +33,14 @@ from envs.arena_map import ArenaMap, spawn_regions
 from envs.config import ArenaConfig
 from envs.layout import *  # noqa: F403 (re-exported: the state layout is every kernel's vocabulary)
 from envs.navmesh import MAX_PATH_CORNERS, Navmesh
-from envs.raycast import build_pyramid, line_of_sight
-from envs.body import BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fits, body_parts, eye_position, ground_at, part_in_sight, part_point, ray_body
+from envs.raycast import build_pyramid, line_of_sight  # noqa: F401 (line_of_sight re-exported)
+# the kernel modules' names that the core and the rest of the project use as sim.<name>
+from envs.body import (BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fits, body_parts, eye_position, ground_at,
+                       part_in_sight, part_point, ray_body)
 from envs.combat import AIM_PRIORITY, _angle_to_target
 from envs.dynamics import NAV_STALL_STEPS, step_kernel
 from envs.observation import observe_kernel
-from envs.perception import perceive_kernel
+from envs.perception import perceive_kernel, sense_kernel
 from envs.rewards import _aim_angle, reward_kernel
 
 # -- numba's cache knows only each function's own file ---------------------------
@@ -117,8 +119,8 @@ class ArenaCore:
         self.n_shots = np.zeros(n, dtype=np.int64)
         self.jitter = np.zeros(n, dtype=np.bool_)
         # per-ray lidar results (distance, kind, obstacle height) reused by the env vector
-        self.lidar_kind = np.zeros(sp.LIDAR_RAYS, dtype=np.int64)
-        self.lidar_dist_height = np.zeros((2, sp.LIDAR_RAYS))
+        self.lidar_kind = np.zeros((n, sp.LIDAR_RAYS), dtype=np.int64)
+        self.lidar_dist_height = np.zeros((n, 2, sp.LIDAR_RAYS))
         column_angles = 0.5 * math.radians(config.view_fov_deg) * (1.0 - (2.0 * np.arange(DEPTH_W) + 1.0) / DEPTH_W)
         self.column_dirs = np.stack([np.cos(column_angles), np.sin(column_angles)], axis=1)
         self.nav_path = np.zeros((n, MAX_PATH_CORNERS, 2))
@@ -427,11 +429,12 @@ class ArenaCore:
 
     def _observe(self) -> None:
         m = self.map
-        observe_kernel(self.state, self.world, self.params, m.top, self.tops, self.levels, m.kind, m.ground, m.blocked,
-                       self.obstacle_height_2m, self.ground_2m, self.cell_size, self.track, self.prev_action,
-                       self.regions, self.basic, self.opponent, self.env, self.depth, self.lidar, self.masks,
-                       self.config.max_steps, self.lidar_kind, self.lidar_dist_height,
-                       self.column_dirs, self.nav_path)
+        sense_kernel(self.state, self.params, self.tops, self.levels, m.kind, m.top, m.ground, m.blocked,
+                     self.cell_size, self.depth, self.lidar, self.lidar_kind, self.lidar_dist_height, self.column_dirs)
+        observe_kernel(self.state, self.world, self.params, m.top, m.ground, m.blocked, self.obstacle_height_2m,
+                       self.ground_2m, self.cell_size, self.track, self.prev_action, self.regions, self.basic,
+                       self.opponent, self.env, self.masks, self.config.max_steps, self.lidar_kind,
+                       self.lidar_dist_height, self.nav_path)
 
     # -- read-outs -------------------------------------------------------------
 
