@@ -24,7 +24,8 @@ seed: 0
 device: cpu        # the learner's device: cpu, cuda or cuda:N; collection stays on the CPU
 threads: 1         # torch threads of the learner process (0: one per CPU core); see TrainConfig.threads
 time_limit_minutes: 0.0  # stop with a checkpoint after this many minutes of training (0: none)
-resume: null       # a run directory to continue
+resume: null       # a run directory to continue (collector.total_frames=N beside it raises the budget)
+init_from: null    # start from trained weights: a run directory (its newest checkpoint), a checkpoint or a snapshot
 
 hydra:
   run:

@@ -2,25 +2,28 @@
 
     python -m league.evaluate PLAYER [--opponent bt_easy] [--matches 100] [--map-size W H] [--max-steps N]
 
-PLAYER is ``random``, a BT level (``bt_medium``), ``policy:<weights file>[@<model preset>][:greedy]``,
-``onnx:<exported .onnx>[:greedy]`` (``python -m league.export``),
+PLAYER is ``random``, a BT level (``bt_medium``),
+``policy:<run dir|checkpoint|snapshot>[@<model preset>][:greedy]`` (a run directory: its newest
+checkpoint), ``onnx:<exported .onnx>[:greedy]`` (``python -m league.export``),
 or a training run's directory: then every checkpoint of the run is played in
-turn, giving the win rate over training (a curve; ``--plot`` draws it), in the
-arena the run trained in (its map, timeout and NSRL rules; ``--map-size`` and
-``--max-steps`` override them). Matches cycle over the eight spawn regions and
+turn, giving the win rate over training (a curve; ``--plot`` draws it). A run's
+weights play in the arena the run trained in (its map, timeout and NSRL rules;
+``--map-size`` and ``--max-steps`` override them); other players on the paper's
+map with 1500-step matches. Matches cycle over the eight spawn regions and
 alternate spawn slots.
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 from envs import make_config
+from league.cli import prog
 from league.figures import plot_winrate, wilson_interval
 from league.match import MatchResults, play_matches
-from league.players import PlayerFactory, make_player_factory
+from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, player_arena
+from league.runs import RunError, run_config
 
 
 def evaluate_player(player: PlayerFactory, opponent: PlayerFactory, matches: int, seed: int = 0,
@@ -35,43 +38,33 @@ def describe(name: str, results: MatchResults) -> str:
             f"score {100 * score / max(results.matches, 1):.1f}% (95% interval {100 * lo:.1f}-{100 * hi:.1f}%)")
 
 
-def run_config(run_dir: Path):
-    """The training config a run directory saved (``config.yaml``)."""
-    from omegaconf import OmegaConf
-
-    from league.train.config import to_train_config
-
-    if not (run_dir / "config.yaml").is_file():
-        raise SystemExit(f"{run_dir} is not a training run: it has no config.yaml")
-    return to_train_config(OmegaConf.load(run_dir / "config.yaml"))
-
-
 def run_checkpoints(run_dir: Path):
     """(frames, player factory) of every checkpoint of a training run, oldest first."""
     import torch
 
     from league.train.checkpoints import list_checkpoints
     from league.train.opponents import FrozenPolicy, PolicyPlayer
-    from models.policy import build_policy
-    from models.snapshots import save_policy_weights
 
     config = run_config(run_dir)
-    scratch = Path(tempfile.mkdtemp(prefix="evaluate-"))
     for path in list_checkpoints(run_dir / "checkpoints"):
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        networks = build_policy(config.model).networks
-        networks.load_state_dict(state["networks"])
-        snapshot = scratch / path.name
-        save_policy_weights(networks, snapshot)
-        frames = int(state["counters"]["frames"])
-        frozen = FrozenPolicy(config.model, snapshot)
+        frames = int(torch.load(path, map_location="cpu", weights_only=True)["counters"]["frames"])
+        frozen = FrozenPolicy(config.model, path)
         yield frames, (lambda frozen=frozen: PolicyPlayer(frozen))
 
 
+def _player(parser: argparse.ArgumentParser, flag: str, spec: str) -> PlayerFactory:
+    try:
+        return make_player_factory(spec)
+    except ValueError as err:  # an unknown name, a missing file, weights that fit no network
+        parser.error(f"{flag}: {err}")
+
+
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("player")
-    parser.add_argument("--opponent", default="bt_easy")
+    parser = argparse.ArgumentParser(prog=prog("league.evaluate"), description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("player", help="the player to measure, or a run directory (every checkpoint)")
+    parser.add_argument("--opponent", default="bt_easy", metavar="OPPONENT",
+                        help=f"default bt_easy; one of {PLAYER_CHOICES}")
     parser.add_argument("--matches", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--map-size", type=float, nargs=2, default=None, metavar=("W", "H"),
@@ -84,11 +77,15 @@ def main(argv: list[str] | None = None) -> None:
     overrides = {} if args.map_size is None else {"map_size": tuple(args.map_size)}
     if args.max_steps is not None:
         overrides["max_steps"] = args.max_steps
-    opponent = make_player_factory(args.opponent)
+    opponent = _player(parser, "--opponent", args.opponent)
     run_dir = Path(args.player)
     if run_dir.is_dir():
         # the game the run was trained in: a pure-RL run is measured without the NSRL rules
-        arena = make_config(run_config(run_dir).env, **overrides)
+        try:
+            arena = make_config(run_config(run_dir).env, **overrides)
+        except RunError as err:
+            raise SystemExit(f"{prog('league.evaluate')}: {err}; expected a run directory or a player "
+                             f"({PLAYER_CHOICES})") from None
         curve = []
         for frames, player in run_checkpoints(run_dir):
             results = evaluate_player(player, opponent, args.matches, args.seed, config=arena)
@@ -99,10 +96,17 @@ def main(argv: list[str] | None = None) -> None:
         if args.plot:
             plot_winrate({run_dir.name: curve}, Path(args.plot), args.opponent, measure="score (a draw counts half)")
             print(f"wrote {args.plot}")
+        print(f"next: python -m league.evaluate policy:{args.player} --opponent {args.opponent} --matches 100"
+              "   # the newest weights, more matches")
         return
-    arena = make_config(**{"max_steps": 1500, **overrides})
-    results = evaluate_player(make_player_factory(args.player), opponent, args.matches, args.seed, config=arena)
-    print(describe(f"{args.player} vs {args.opponent}", results))
+    player = _player(parser, "player", args.player)
+    trained_in = player_arena(args.player) or player_arena(args.opponent)
+    arena = make_config(trained_in, **overrides) if trained_in is not None else \
+        make_config(**{"max_steps": 1500, **overrides})
+    results = evaluate_player(player, opponent, args.matches, args.seed, config=arena)
+    where = "its run's arena: " if trained_in is not None else ""
+    print(describe(f"{args.player} vs {args.opponent}", results) + f", in {where}{arena.map_size[0]:.0f} x "
+          f"{arena.map_size[1]:.0f} m, {arena.max_steps}-step matches")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import torch
 
+from league.cli import prog
 from models.config import ModelConfig, load_model_config
 from models.export import EXPORT_INSTALL_HINT, OPSET
 
@@ -34,52 +35,21 @@ def _require_export_deps() -> None:
         raise SystemExit(f"league.export needs {' and '.join(missing)}: {EXPORT_INSTALL_HINT}")
 
 
-def _run_config(run_dir: Path):
-    from league.evaluate import run_config
-
-    return run_config(run_dir)
-
-
 def resolve_source(source: Path, model: str | None) -> tuple[dict, ModelConfig, float, Path]:
     """(the networks' state dict, model config, decision rate, file) of a snapshot, checkpoint or run."""
     from envs.config import ArenaConfig
-    from league.train.checkpoints import CheckpointError, load_latest, read_checkpoint
+    from league.runs import RunError, find_weights
     from models.snapshots import read_policy_weights
 
-    config = None
-    if source.is_dir():
-        config = _run_config(source)
-        latest = load_latest(source / "checkpoints")
-        if latest is None:
-            raise SystemExit(f"{source} has no checkpoints")
-        state, path = latest
-        weights = state["networks"]
-    else:
-        if not source.is_file():
-            raise SystemExit(f"{source}: no such file or run directory")
-        path = source
-        if _is_checkpoint(path):
-            try:
-                weights = read_checkpoint(path)["networks"]
-            except CheckpointError as err:
-                raise SystemExit(str(err)) from None
-            run_dir = path.parent.parent
-            if model is None and (run_dir / "config.yaml").is_file():
-                config = _run_config(run_dir)
-        else:
-            weights = read_policy_weights(path)  # SnapshotError names what is wrong
-    if config is not None and model is None:
-        return weights, config.model, float(config.env.decision_hz), path
-    return weights, load_model_config(model or "default"), float(ArenaConfig().decision_hz), path
-
-
-def _is_checkpoint(path: Path) -> bool:
-    """Whether ``path`` holds a training checkpoint (a dict with its format and networks), not a snapshot."""
     try:
-        raw = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # unreadable: read_policy_weights says why
-        return False
-    return isinstance(raw, dict) and "format" in raw and "networks" in raw
+        weights = find_weights(source)
+        config = None if model else weights.config()
+    except RunError as err:
+        raise SystemExit(str(err)) from None
+    state = read_policy_weights(weights.path)  # SnapshotError names what is wrong
+    if config is not None:
+        return state, config.model, float(config.env.decision_hz), weights.path
+    return state, load_model_config(model or "default"), float(ArenaConfig().decision_hz), weights.path
 
 
 def export(source: Path, out: Path, model: str | None = None, decision_hz: float | None = None,
@@ -133,7 +103,8 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog=prog("league.export"), description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("source", type=Path, help="a weights file, a training checkpoint or a run directory")
     parser.add_argument("--out", type=Path, default=Path("policy.onnx"))
     parser.add_argument("--model", default=None,
@@ -149,6 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     except SnapshotError as err:
         raise SystemExit(str(err)) from None
     print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.2f} MB, opset {args.opset})")
+    print(f"next: python -m league.evaluate onnx:{args.out} --opponent bt_easy   # plays it through onnxruntime")
 
 
 if __name__ == "__main__":

@@ -9,8 +9,9 @@ ones wherever it plays.
 
     make_player_factory("random")     RandomPlayer
     make_player_factory("bt_hard")    BTPlayer of a level in conf/bt/
-    make_player_factory("policy:PATH[@small]")  PolicyPlayer of a weights file (a snapshot) of
-                                               the default (or named) model preset
+    make_player_factory("policy:PATH[@small]")  PolicyPlayer of trained weights: a run directory (its
+                                               newest checkpoint), a checkpoint or a snapshot, with
+                                               the run's network sizes (or the named model preset)
     make_player_factory("onnx:FILE")  OnnxPlayer of a model exported by ``python -m league.export``
 
 Policy and ONNX players sample their actions (each from its own seed); a
@@ -91,14 +92,14 @@ def make_player_factory(spec: str) -> PlayerFactory:
     if spec == "random":
         return RandomPlayer
     if spec.startswith("policy:"):
-        # policy:<weights file>[@<model preset of conf/model>][:greedy]; the weights load once, each
-        # player keeps its own recurrent state (zeroed at every match)
+        # policy:<run dir|checkpoint|snapshot>[@<model preset of conf/model>][:greedy]; the weights load
+        # once, each player keeps its own recurrent state (zeroed at every match)
+        from league.runs import find_weights
         from league.train.opponents import FrozenPolicy, PolicyPlayer
-        from models.config import load_model_config
 
-        rest, greedy = _greedy(spec[len("policy:"):])
-        path, _, preset = rest.partition("@")
-        frozen = FrozenPolicy(load_model_config(preset or "default"), path, greedy=greedy)
+        path, preset, greedy = _policy_spec(spec)
+        weights = find_weights(path)
+        frozen = FrozenPolicy(weights.model_config(preset), weights.path, greedy=greedy)
         return lambda: PolicyPlayer(frozen)
     if spec.startswith("onnx:"):
         # onnx:<file>[:greedy]: one onnxruntime session, each player keeps its own recurrent state
@@ -110,5 +111,29 @@ def make_player_factory(spec: str) -> PlayerFactory:
     if spec in LEVEL_NAMES or spec.endswith(".yaml"):
         level = load_level(spec)
         return lambda: BTPlayer(level)
-    raise ValueError(f"unknown player {spec!r}; expected 'random', one of {list(LEVEL_NAMES)}, a level .yaml "
-                     f"file, 'policy:<weights file>[@<model preset>][:greedy]' or 'onnx:<exported .onnx>[:greedy]'")
+    from league.cli import did_you_mean
+
+    raise ValueError(f"unknown player {spec!r}{did_you_mean(spec, PLAYER_NAMES)}; expected {PLAYER_CHOICES}")
+
+
+PLAYER_NAMES = ("random", *LEVEL_NAMES)
+PLAYER_CHOICES = (f"{', '.join(PLAYER_NAMES)}, a level .yaml file, 'policy:<run dir|checkpoint|snapshot>"
+                  "[@<model preset>][:greedy]' or 'onnx:<exported .onnx>[:greedy]'")
+
+
+def _policy_spec(spec: str) -> tuple[str, str | None, bool]:
+    """``policy:PATH[@preset][:greedy]`` as (path, preset or None, greedy)."""
+    rest, greedy = _greedy(spec[len("policy:"):])
+    path, _, preset = rest.partition("@")
+    return path, preset or None, greedy
+
+
+def player_arena(spec: str):
+    """The arena (``envs.ArenaConfig``) that a ``policy:`` player's run trained in: its map, timeout and
+    rules, where it plays unless told otherwise; None for other players and for weights of no run."""
+    if not spec.startswith("policy:"):
+        return None
+    from league.runs import owning_run, run_config
+
+    run_dir = owning_run(_policy_spec(spec)[0])
+    return None if run_dir is None else run_config(run_dir).env

@@ -4,27 +4,42 @@ Hydra composes ``conf/config.yaml`` (schema ``league.train.config.TrainConfig``)
 and runs in the run directory ``outputs/<experiment>/<date>_<time>``: it holds
 ``config.yaml`` (the resolved config), ``tensorboard/``, ``checkpoints/`` and
 what the league writes. ``resume=RUN_DIR`` continues that run with its own
-``config.yaml``; overrides on a resume command line must agree with it.
+``config.yaml``; overrides on a resume command line must agree with it, except
+the budget (``collector.total_frames``, ``time_limit_minutes``), which a resume
+may change. ``--help`` is a short usage (``league.cli.train_usage``); the
+command line's keys are checked against the schema before hydra makes a run
+directory, and a config error found after it removes the directory again. The
+run ends by printing its directory and the commands that go on from it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import shutil
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from league.train.config import ConfigError, TrainConfig, register_schema, to_train_config
+from league.cli import check_train_overrides, live_console, next_commands, shown_path, train_usage
+
+if TYPE_CHECKING:  # imported where used: --help and a misspelt key answer before torch loads
+    from league.train.config import TrainConfig
 
 log = logging.getLogger("league.run")
 CONFIG_FILE = "config.yaml"
+# What a resume may change: the run's budget. Everything else is the run's own.
+BUDGET_KEYS = ("collector.total_frames", "time_limit_minutes")
+# What hydra writes into a fresh run directory before the program starts (removed on a config error).
+HYDRA_FILES = {".hydra", "run.log", CONFIG_FILE}
 
-register_schema()
 # hydra.run.dir: the run to resume, else a fresh directory (conf/config.yaml).
 OmegaConf.register_new_resolver("resume_or", lambda resume, fresh: resume if resume else fresh, replace=True)
 
@@ -42,6 +57,8 @@ def _differences(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     """The checked config of this run: the composed one, or on resume the run's saved one."""
+    from league.train.config import ConfigError, check, to_train_config
+
     config = to_train_config(cfg)
     saved_file = run_dir / CONFIG_FILE
     if config.resume is None:
@@ -52,6 +69,13 @@ def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     saved = to_train_config(OmegaConf.load(saved_file))
     saved.resume = config.resume
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
+    budget = [o for o in overrides if o.split("=", 1)[0].lstrip("+") in BUDGET_KEYS]
+    if budget:  # a resume may raise (or lower) the run's budget: the saved config takes the new one
+        saved.collector.total_frames = config.collector.total_frames
+        saved.time_limit_minutes = config.time_limit_minutes
+        check(saved)
+        saved_file.write_text(OmegaConf.to_yaml(OmegaConf.structured(dataclasses.replace(saved, resume=None))))
+        overrides = [o for o in overrides if o not in budget]
     if overrides:
         given = OmegaConf.to_container(OmegaConf.structured(config))
         kept = OmegaConf.to_container(OmegaConf.structured(saved))
@@ -87,34 +111,142 @@ def _stop_after_this_update(stop: threading.Event):
     signal.signal(signal.SIGINT, handler)
 
 
+def _remove_fresh_run_dir(run_dir: Path) -> None:
+    """Remove a run directory that holds only what hydra wrote at start (a run refused by its config), and
+    its experiment's directory of ``outputs/`` if that is left empty."""
+    if not run_dir.is_dir() or not {p.name for p in run_dir.iterdir()} <= HYDRA_FILES:
+        return
+    shutil.rmtree(run_dir, ignore_errors=True)
+    try:
+        run_dir.parent.rmdir()  # outputs/<experiment>/, when this was its only run
+    except OSError:
+        pass
+
+
+def _initial_weights(config: TrainConfig) -> None:
+    """Check that ``init_from`` names weights that fit the run's network (ConfigError otherwise)."""
+    from league.runs import RunError, find_weights
+    from models.policy import build_policy
+    from models.snapshots import SnapshotError, load_policy_weights
+
+    try:
+        load_policy_weights(build_policy(config.model).networks, find_weights(config.init_from).path)
+    except (RunError, SnapshotError) as err:
+        from league.train.config import ConfigError
+
+        raise ConfigError(f"init_from={config.init_from!r}: {err}") from None
+
+
+def _compile_kernels(console) -> None:
+    """Compile the arena's kernels here, once, before the collector's workers start and load them from the
+    cache; said and shown only when there is something to compile (``envs.kernels``)."""
+    from envs.kernels import COMPILE_NOTE, compile_kernels, kernels_are_cached
+
+    if kernels_are_cached():
+        return
+    start = time.monotonic()
+    log.info("%s", COMPILE_NOTE)
+    if console is None:
+        compile_kernels()
+    else:
+        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        with Progress(SpinnerColumn(), TextColumn("compiling the arena's kernels"),
+                      TextColumn("{task.completed} functions compiled"), TimeElapsedColumn(), console=console,
+                      transient=True) as progress:
+            task = progress.add_task("compile", total=None)
+            compile_kernels(lambda count: progress.update(task, completed=count))
+    log.info("compiled the arena's kernels in %.0f s; later runs load them from the cache", time.monotonic() - start)
+
+
+def _finished(config: TrainConfig, run_dir: Path):
+    """The counters of a run whose budget is spent (frames or minutes), else None."""
+    from league.train.checkpoints import load_latest
+
+    latest = load_latest(run_dir / "checkpoints")
+    if latest is None:
+        return None
+    counters = latest[0]["counters"]
+    minutes = config.time_limit_minutes
+    if counters["frames"] >= config.collector.total_frames or (minutes and counters["seconds"] >= 60 * minutes):
+        return counters
+    return None
+
+
+def _extension(config: TrainConfig, frames: int) -> str:
+    """The override that gives a run whose budget is spent as much again."""
+    if frames < config.collector.total_frames:  # ended by its time limit
+        return f"time_limit_minutes={2 * config.time_limit_minutes:g}"
+    return f"collector.total_frames={2 * config.collector.total_frames}"
+
+
+def _print_closing_lines(config: TrainConfig, run_dir: Path, extension: str | None) -> None:
+    for line in next_commands(run_dir, extension, config.experiment):
+        print(line, flush=True)
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
-def main(cfg: DictConfig) -> None:
+def _train_program(cfg: DictConfig) -> None:
+    from league.train.config import ConfigError
     from league.train.loop import train  # after hydra has parsed the command line: torch takes a while
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
         config = run_config(cfg, run_dir)
+        if config.init_from is not None and config.resume is None:
+            _initial_weights(config)
     except ConfigError as err:
         log.error("config error: %s", err)
+        if cfg.get("resume") is None:
+            _remove_fresh_run_dir(run_dir)
         sys.exit(2)
-    stop = threading.Event()
-    _stop_after_this_update(stop)
-    log.info("run %s: experiment %s, scale %s", run_dir, config.experiment, config.scale)
     from league.experiments import driver_for
     driver = driver_for(config.experiment)
+    if config.resume is not None and driver is None:
+        spent = _finished(config, run_dir)
+        if spent is not None:
+            log.info("%s is finished: %d frames, %d updates (collector.total_frames=%d, time_limit_minutes=%g); "
+                     "to train on, raise its budget", shown_path(run_dir), spent["frames"], spent["updates"],
+                     config.collector.total_frames, config.time_limit_minutes)
+            _print_closing_lines(config, run_dir, _extension(config, spent["frames"]))
+            return
+    console = live_console() if config.logger.progress_bar else None
+    stop = threading.Event()
+    _stop_after_this_update(stop)
+    log.info("run %s: experiment %s, scale %s", shown_path(run_dir), config.experiment, config.scale)
+    _compile_kernels(console)
     if driver is not None:  # an experiment of several training runs and measurements (league/experiments/)
         driver(config, run_dir, stop=stop)
+        _print_closing_lines(config, run_dir, None if stop.is_set() else "")
         return
     if config.league.source != "league":
-        train(config, run_dir, resume=config.resume is not None, stop=stop)
+        counters = train(config, run_dir, resume=config.resume is not None, stop=stop)
+    else:
+        store = open_league(config, run_dir)
+        try:
+            on_update, on_matches = league_hooks(config, run_dir, store)
+            counters = train(config, run_dir, resume=config.resume is not None, stop=stop, on_matches=on_matches,
+                             on_update=on_update)
+        finally:
+            store.close()
+    _print_closing_lines(config, run_dir, None if stop.is_set() else _extension(config, counters.frames))
+
+
+def main() -> None:
+    """``python -m league.run``: a short ``--help``; the command line's keys and groups checked against the
+    schema before hydra makes a run directory; then the training program."""
+    arguments = sys.argv[1:]
+    if "--help" in arguments or "-h" in arguments:
+        print(train_usage())
         return
-    store = open_league(config, run_dir)
-    try:
-        on_update, on_matches = league_hooks(config, run_dir, store)
-        train(config, run_dir, resume=config.resume is not None, stop=stop, on_matches=on_matches,
-              on_update=on_update)
-    finally:
-        store.close()
+    problem = check_train_overrides(arguments)
+    if problem is not None:
+        print(f"config error: {problem}", file=sys.stderr)
+        sys.exit(2)
+    from league.train.config import register_schema
+
+    register_schema()
+    _train_program()
 
 
 def open_league(config: TrainConfig, run_dir: Path):

@@ -4,7 +4,8 @@ code from the file.
 
 Save ``policy.networks`` (:class:`models.policy.PolicyNetworks`): its keys
 are stable names (``encoder.depth.convs.0.weight``), not the TorchRL
-wrappers' paths. The layout tables of the heads are not state and are not
+wrappers' paths. A training checkpoint (``league.train.checkpoints``) holds
+the same state dict under ``"networks"``, so it reads as a snapshot too. The layout tables of the heads are not state and are not
 saved: they come from the code that loads the snapshot.
 """
 
@@ -51,6 +52,8 @@ def read_policy_weights(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         ) from None
     if not isinstance(state, Mapping):
         raise SnapshotError(f"policy snapshot {path}: holds a {type(state).__name__}, not a state dict")
+    if "format" in state and isinstance(state.get("networks"), Mapping):  # a training checkpoint
+        state = state["networks"]
     not_tensors = [str(k) for k, v in state.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
     if not_tensors:
         raise SnapshotError(f"policy snapshot {path}: not a state dict; entries that are not tensors: {not_tensors[:5]}")

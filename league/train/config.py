@@ -191,6 +191,9 @@ class TrainConfig:
     # run, whatever collector.total_frames says; 0: no limit. benchmarks/learning.py measures by it.
     time_limit_minutes: float = 0.0
     resume: Optional[str] = None  # a run directory to continue (its own config is used)
+    # Trained weights to start a new run from (ML-Agents' --initialize-from): a run directory (its newest
+    # checkpoint), a checkpoint or a snapshot of the same network sizes; the optimizer and counters start fresh
+    init_from: Optional[str] = None
 
     @property
     def frames_per_batch(self) -> int:
@@ -349,6 +352,8 @@ def check(config: TrainConfig) -> None:
         _need(getattr(pp, key) >= 1, f"paper.{key}", getattr(pp, key), ">= 1")
     _need(len(pp.range_distances) > 0 and all(d > 0 for d in pp.range_distances), "paper.range_distances",
           pp.range_distances, "a non-empty list of distances > 0 metres")
+    _need(config.init_from is None or Path(config.init_from).exists(), "init_from", config.init_from,
+          "null, a run directory, a checkpoint or a snapshot file")
     _need(config.threads >= 0, "threads", config.threads, ">= 0")
     _need(config.time_limit_minutes >= 0, "time_limit_minutes", config.time_limit_minutes, ">= 0 (0: no limit)")
     _need(config.device == "cpu" or config.device.startswith("cuda"), "device", config.device,

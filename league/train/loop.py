@@ -138,6 +138,14 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
         log.info("resumed from %s at %d frames, update %d", restored[1], run.counters.frames, run.counters.updates)
     elif resume:
         log.warning("%s has no checkpoint yet: starting the run from the beginning", checkpoints)
+    if restored is None and config.init_from is not None:
+        from league.runs import find_weights
+        from models.snapshots import load_policy_weights
+
+        weights = find_weights(config.init_from)
+        load_policy_weights(run.policy.networks, weights.path)
+        run.sync_acting_weights()
+        log.info("weights from %s (init_from); optimizer and counters start fresh", weights.path)
     counters = run.counters
     total = config.collector.total_frames
     # Steps are frames; the checkpoint's own update logged at its frames, so purge only what came after.
@@ -201,7 +209,7 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
         training_log.close()
         _shutdown(collector)
     if stop.is_set():
-        log.warning("stopped at %d frames; continue with: python -m league.run resume=%s", counters.frames, run_dir)
+        log.warning("stopped at %d frames, update %d", counters.frames, counters.updates)
         return counters
     log.info("done: %d frames, %d updates, %d matches in %.0f s", counters.frames, counters.updates,
              counters.matches, counters.seconds)

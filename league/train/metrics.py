@@ -3,8 +3,10 @@
 :func:`finished_matches` reads the matches that ended in a collected batch
 (one :class:`MatchRecord` each, from the learner's seat). :class:`TrainingLog`
 writes every update's scalars to tensorboard at ``step = frames`` and keeps
-the console informed (a live bar on a terminal, a line every few updates
-elsewhere). On resume it reopens the same tensorboard directory with
+the console informed: a live bar on a terminal, and a summary line every
+``logger.console_every`` updates (the rolling return, the win rate by
+opponent kind, the learner's Elo in a league run), as ``mlagents-learn``
+prints its own. On resume it reopens the same tensorboard directory with
 ``purge_step`` at the checkpoint's frames: events a killed run wrote after
 its last checkpoint are hidden, so no step is counted twice; the log is
 flushed before every checkpoint, so none before it is lost.
@@ -14,7 +16,6 @@ from __future__ import annotations
 
 import collections
 import logging
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,8 @@ from league.train.opponents import OPPONENT_KINDS
 from league.train.ppo import UpdateStats
 
 log = logging.getLogger(__name__)
-WINDOW = 100  # matches per opponent kind behind each rate
+WINDOW = 100  # matches per opponent kind behind each rate, and behind the rolling return
+ELO_TAG = "league/elo_learner"  # the league's scalar (league.manager) that the summary line shows
 
 
 @dataclass(frozen=True)
@@ -90,8 +92,12 @@ class TrainingLog:
         self.console_every = console_every
         self.recent: dict[int, collections.deque] = {k: collections.deque(maxlen=WINDOW)
                                                      for k in range(len(OPPONENT_KINDS))}
+        self.returns: collections.deque = collections.deque(maxlen=WINDOW)  # the last matches' returns
+        self.elo: float | None = None  # the learner's latest rating, in a league run
         self.bar = None
-        if progress_bar and sys.stderr.isatty():
+        from rich import get_console
+
+        if progress_bar and get_console().is_terminal:  # the console that league.cli.live_console logs above
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
             self.bar = Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed:,}/{task.total:,} "
@@ -101,6 +107,8 @@ class TrainingLog:
             self.bar.start()
 
     def scalar(self, name: str, value: float, step: int) -> None:
+        if name == ELO_TAG:
+            self.elo = value
         if self.writer is not None and np.isfinite(value):
             self.writer.add_scalar(name, value, step)
 
@@ -126,6 +134,7 @@ class TrainingLog:
     def _matches(self, matches: list[MatchRecord], frames: int) -> None:
         for record in matches:
             self.recent[record.opponent_kind].append(record)
+            self.returns.append(record.episode_return)
         if not matches:
             return
         self.scalar("episode/return", float(np.mean([m.episode_return for m in matches])), frames)
@@ -152,13 +161,22 @@ class TrainingLog:
         return " ".join(f"{OPPONENT_KINDS[k]} {100 * np.mean([m.outcome == 1 for m in w]):.0f}%"
                         for k, w in self.recent.items() if w)
 
+    def summary(self, frames: int, updates: int, speed: Speed) -> str:
+        """The console's line: ``update 20, 5,120 frames, 290 frames/s, return -3.12 (last 100 matches),
+        wins: mirror 0% bt 45%, Elo 1034``."""
+        line = f"update {updates}, {frames:,} frames, {speed.total:,.0f} frames/s"
+        if not self.returns:
+            return line + ", no match finished yet"
+        line += (f", return {np.mean(self.returns):.2f} (last {len(self.returns)} matches), "
+                 f"wins: {self.win_rates()}")
+        return line + (f", Elo {self.elo:.0f}" if self.elo is not None else "")
+
     def _console(self, frames: int, updates: int, stats: UpdateStats, speed: Speed) -> None:
         if self.bar is not None:
             self.bar.update(self.task, completed=frames, fps=speed.total, wins=self.win_rates())
-        elif updates % self.console_every == 0:
-            log.info("update %d, %d frames, %.0f frames/s (collect %.0f, learn %.0f), entropy %.2f, kl %.4f, "
-                     "wins: %s", updates, frames, speed.total, speed.collect, speed.learn, stats.entropy,
-                     stats.kl_approx, self.win_rates() or "no match finished yet")
+        if updates % self.console_every == 0:
+            log.info("%s; entropy %.2f, kl %.4f", self.summary(frames, updates, speed), stats.entropy,
+                     stats.kl_approx)
 
     def flush(self) -> None:
         if self.writer is not None:
