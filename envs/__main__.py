@@ -20,7 +20,8 @@ from envs.parallel_env import parallel_env
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m envs", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--matches", type=int, default=3)
     parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0), metavar=("W", "H"))
     parser.add_argument("--max-steps", type=int, default=1500, help="decisions per match (10 per second)")

@@ -12,6 +12,7 @@ to do next (:func:`next_commands`).
 
 from __future__ import annotations
 
+import argparse
 import difflib
 from pathlib import Path
 from typing import Iterable
@@ -33,6 +34,22 @@ EXPERIMENTS = {
 def prog(module: str) -> str:
     """The usage line's program name: how it is started (``python -m league.report``)."""
     return f"python -m {module}"
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser named ``python -m MODULE``, its module docstring as the description, and
+    "did you mean" for a misspelt option."""
+
+    def __init__(self, module: str, doc: str | None, **kwargs):
+        super().__init__(prog=prog(module), description=doc, formatter_class=argparse.RawDescriptionHelpFormatter,
+                         **kwargs)
+
+    def error(self, message: str):
+        if message.startswith("unrecognized arguments: "):
+            options = [o for action in self._actions for o in action.option_strings]
+            message += "".join(did_you_mean(word.split("=")[0], options)
+                               for word in message.split(": ", 1)[1].split() if word.startswith("-"))
+        super().error(message)
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
@@ -139,7 +156,7 @@ def shown_path(path: Path) -> str:
         return str(path)
 
 
-def next_commands(run_dir: Path, extension: str | None, experiment: str = "default") -> list[str]:
+def next_commands(run_dir: Path, extension: str | None, again: Iterable[str] = ()) -> list[str]:
     """The closing lines of a training run: where it went and the commands to go on from it.
 
     ``extension``: the override that trains a finished run on (``collector.total_frames=5120``); ``""``
@@ -164,8 +181,8 @@ def next_commands(run_dir: Path, extension: str | None, experiment: str = "defau
     elif extension:
         lines.append(f"  python -m league.run resume={run} {extension}   # train on, twice the budget")
     if (Path(run_dir) / "checkpoints").is_dir():
-        again = "" if experiment == "default" else f"+experiment={experiment} "
-        lines.append(f"  python -m league.run {again}init_from={run}   # a new run from these weights")
+        like = "".join(f"{o} " for o in again)
+        lines.append(f"  python -m league.run {like}init_from={run}   # a new run from these weights")
     return lines
 
 

@@ -19,7 +19,7 @@ import argparse
 from pathlib import Path
 
 from envs import make_config
-from league.cli import prog
+from league.cli import ArgumentParser, prog
 from league.figures import plot_winrate, wilson_interval
 from league.match import MatchResults, play_matches
 from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, player_arena
@@ -60,8 +60,7 @@ def _player(parser: argparse.ArgumentParser, flag: str, spec: str) -> PlayerFact
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=prog("league.evaluate"), description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser("league.evaluate", __doc__)
     parser.add_argument("player", help="the player to measure, or a run directory (every checkpoint)")
     parser.add_argument("--opponent", default="bt_easy", metavar="OPPONENT",
                         help=f"default bt_easy; one of {PLAYER_CHOICES}")

@@ -14,12 +14,11 @@ Needs the ``export`` extra: ``pip install -e '.[export]'``.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import torch
 
-from league.cli import prog
+from league.cli import ArgumentParser
 from models.config import ModelConfig, load_model_config
 from models.export import EXPORT_INSTALL_HINT, OPSET
 
@@ -103,8 +102,7 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog=prog("league.export"), description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser("league.export", __doc__)
     parser.add_argument("source", type=Path, help="a weights file, a training checkpoint or a run directory")
     parser.add_argument("--out", type=Path, default=Path("policy.onnx"))
     parser.add_argument("--model", default=None,

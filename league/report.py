@@ -11,10 +11,10 @@ nobody.
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
+from league.cli import ArgumentParser
 from league.elo import bootstrap_intervals, fit_ratings
 from league.store import LeagueStore, MatchRecord, PlayerRecord
 
@@ -119,11 +119,14 @@ def report(run_dir: str | Path, bootstrap: int = 200) -> list[Row]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser("league.report", __doc__)
     parser.add_argument("run_dir")
     parser.add_argument("--bootstrap", type=int, default=200, help="resampled histories for the intervals")
     args = parser.parse_args(argv)
-    rows = report(args.run_dir, args.bootstrap)
+    try:
+        rows = report(args.run_dir, args.bootstrap)
+    except FileNotFoundError as err:
+        parser.error(str(err))
     from rich.console import Console
     from rich.table import Table
 
@@ -137,6 +140,8 @@ def main(argv: list[str] | None = None) -> None:
                       *["-" if r.vs_bt[b] is None else f"{100 * r.vs_bt[b]:.0f}%" for b in bts])
     Console().print(table)
     print(f"wrote {Path(args.run_dir) / 'leaderboard.md'} and {Path(args.run_dir) / 'elo.png'}")
+    print(f"next: python -m league.evaluate policy:{args.run_dir} --opponent bt_medium   # the newest weights "
+          "against a stronger level")
 
 
 if __name__ == "__main__":

@@ -59,7 +59,8 @@ def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     """The checked config of this run: the composed one, or on resume the run's saved one."""
     from league.train.config import ConfigError, check, to_train_config
 
-    config = to_train_config(cfg)
+    # a resume's command line is checked against the run's own config, not alone
+    config = to_train_config(cfg, checked=cfg.get("resume") is None)
     saved_file = run_dir / CONFIG_FILE
     if config.resume is None:
         saved_file.write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
@@ -181,7 +182,12 @@ def _extension(config: TrainConfig, frames: int) -> str:
 
 
 def _print_closing_lines(config: TrainConfig, run_dir: Path, extension: str | None) -> None:
-    for line in next_commands(run_dir, extension, config.experiment):
+    if config.resume is None:  # a run like this one: its command line, less where it went and what it began from
+        again = [o for o in HydraConfig.get().overrides.task
+                 if o.split("=", 1)[0].lstrip("+~") not in ("hydra.run.dir", "init_from")]
+    else:
+        again = [] if config.experiment == "default" else [f"+experiment={config.experiment}"]
+    for line in next_commands(run_dir, extension, again):
         print(line, flush=True)
 
 

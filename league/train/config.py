@@ -214,8 +214,9 @@ def _need(ok: bool, key: str, value: Any, expected: str) -> None:
         raise ConfigError(f"{key}={value!r}: expected {expected}")
 
 
-def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
-    """The composed config as a checked :class:`TrainConfig`; a bad value raises ConfigError naming its key."""
+def to_train_config(cfg: DictConfig | dict, checked: bool = True) -> TrainConfig:
+    """The composed config as a checked :class:`TrainConfig`; a bad value raises ConfigError naming its key.
+    ``checked=False`` leaves out the range checks (a resume's command line, checked against its run's config)."""
     plain = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
     try:  # hydra's "+key=value" adds keys past the schema: merging plain values onto it again catches them
         merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), plain)
@@ -234,7 +235,8 @@ def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
                          collector=CollectorConfig(**values.pop("collector")), league=LeagueConfig(**league),
                          logger=LoggerConfig(**values.pop("logger")), paper=PaperConfig(**values.pop("paper")),
                          **values)
-    check(config)
+    if checked:
+        check(config)
     return config
 
 
