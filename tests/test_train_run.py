@@ -95,25 +95,32 @@ def test_a_killed_run_resumes_past_a_corrupt_checkpoint_with_no_step_lost_or_rep
     assert "collector.lanes: run has 4, command line gives 8" in output
 
 
-def test_sigterm_stops_after_the_update_in_progress_with_a_checkpoint(tmp_path):
+def test_sigterm_to_the_whole_process_group_stops_within_seconds_with_a_checkpoint(tmp_path):
+    """As a Ctrl-C, ``kill -TERM -PGID`` or a job scheduler does: the workers die with the learner's update
+    in progress (8 epochs make that the likely moment), and the learner must not wait for them."""
     run_dir, log = tmp_path / "run", tmp_path / "out.txt"
     with log.open("w") as out:
-        run = subprocess.Popen(_command("+experiment=smoke", "model=small", f"hydra.run.dir={run_dir}"), cwd=ROOT,
-                               stdout=out, stderr=subprocess.STDOUT)
+        run = subprocess.Popen(_command("+experiment=smoke", "model=small", "collector.workers=2", "algo.epochs=8",
+                                        f"hydra.run.dir={run_dir}"), cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                               start_new_session=True)
         deadline = time.monotonic() + 120
         while "update 2," not in log.read_text() and run.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
-        run.send_signal(signal.SIGTERM)
+        time.sleep(0.5)
+        os.killpg(run.pid, signal.SIGTERM)
+        start = time.monotonic()
         assert run.wait(timeout=60) == 0
+        assert time.monotonic() - start < 20
     output = log.read_text()
-    assert "stopping after this update" in output and "stopped at" in output
+    assert "stopping after this update" in output and "stopped at" in output and "did not acknowledge" not in output
+    assert f"python -m league.run resume={run_dir}   # continue where it stopped" in output
     last = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
-    assert 2 <= last["updates"] < SMOKE_FRAMES // SMOKE_BATCH
+    assert 2 <= last["updates"] < SMOKE_FRAMES // (2 * SMOKE_BATCH)  # two workers: batches of 512
     assert _scalars(run_dir, "progress/updates")[-1] == (last["frames"], float(last["updates"]))
 
 
 @pytest.mark.parametrize("override,message", [
-    ("algo.clip_epsilom=0.1", "Key 'clip_epsilom' not in 'AlgoConfig'"),
+    ("algo.clip_epsilom=0.1", "algo has no key `clip_epsilom` (did you mean `clip_epsilon`?)"),
     ("collector.lanes=many", "full_key: collector.lanes"),
 ])
 def test_a_bad_key_or_type_stops_the_run_at_start_naming_it(tmp_path, override, message):

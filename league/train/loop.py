@@ -177,7 +177,9 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             stats = run.learner.update(sequences, progress=counters.frames / total)
             run.sync_acting_weights()
             lag = policy_lag(data, pushed)
-            if config.collector.workers > 0:
+            # Not when stopping: a Ctrl-C has reached the workers too, and each dead one would be waited for
+            # (TorchRL's weight-sync timeout, 60 s a worker); the run ends after this update anyway.
+            if config.collector.workers > 0 and not stop.is_set():
                 collector.update_policy_weights_(run.actor)
                 pushed += 1
             learned = time.perf_counter()
