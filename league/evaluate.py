@@ -20,7 +20,7 @@ from pathlib import Path
 
 from envs import make_config
 from league.cli import ArgumentParser, prog
-from league.figures import plot_winrate, wilson_interval
+from league.figures import figures_to_tensorboard, plot_winrate, wilson_interval
 from league.match import MatchResults, play_matches
 from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, player_arena
 from league.runs import RunError, run_config
@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--map-size", type=float, nargs=2, default=None, metavar=("W", "H"),
                         help="default: a run's own, else 1000 400")
     parser.add_argument("--max-steps", type=int, default=None, help="default: a run's own, else 1500")
-    parser.add_argument("--plot", default=None, help="with a run directory: write the win-rate curve here")
+    parser.add_argument("--plot", default=None, help="with a run directory: write the win-rate curve here "
+                        "(and into the run's tensorboard)")
     args = parser.parse_args(argv)
     if args.matches < 1:
         parser.error("--matches must be at least 1")
@@ -94,7 +95,9 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"{run_dir} has no checkpoints")
         if args.plot:
             plot_winrate({run_dir.name: curve}, Path(args.plot), args.opponent, measure="score (a draw counts half)")
-            print(f"wrote {args.plot}")
+            figures_to_tensorboard(run_dir / "tensorboard", {f"eval/score_vs_{args.opponent}": Path(args.plot)},
+                                   curve[-1][0])
+            print(f"wrote {args.plot}, and the figure into {run_dir / 'tensorboard'}")
         print(f"next: python -m league.evaluate policy:{args.player} --opponent {args.opponent} --matches 100"
               "   # the newest weights, more matches")
         return

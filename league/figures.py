@@ -254,3 +254,13 @@ def plot_winrate(curves: Mapping[str, Sequence[tuple[int, float, int]]], path: P
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def figures_to_tensorboard(log_dir: Path, figures: Mapping[str, Path], step: int) -> None:
+    """PNG figures (tag -> file) as images of the tensorboard log in ``log_dir``, at ``step`` (frames)."""
+    import matplotlib.image
+    from torch.utils.tensorboard import SummaryWriter
+
+    with SummaryWriter(str(log_dir)) as writer:
+        for tag, path in figures.items():
+            writer.add_image(tag, matplotlib.image.imread(path)[..., :3], global_step=step, dataformats="HWC")

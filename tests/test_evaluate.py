@@ -3,6 +3,7 @@
 import pytest
 import torch
 from omegaconf import OmegaConf
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from envs import make_config
 from league import evaluate
@@ -22,7 +23,7 @@ def test_a_player_against_an_opponent_prints_the_record_and_its_interval(capsys)
     assert "bt_easy vs bt_static: " in out and "over 4 matches" in out and "95% interval" in out
 
 
-def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve(tmp_path, capsys):
+def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve_drawn_into_the_runs_tensorboard(tmp_path, capsys):
     config = TrainConfig()
     config.model = load_model_config("small")
     (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
@@ -36,6 +37,9 @@ def test_every_checkpoint_of_a_run_gives_a_point_of_the_curve(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "at 256 frames" in out and "at 512 frames" in out
     assert (tmp_path / "curve.png").stat().st_size > 1000
+    events = EventAccumulator(str(tmp_path / "tensorboard"))
+    events.Reload()
+    assert [image.step for image in events.Images("eval/score_vs_bt_static")] == [512]  # the figure in tensorboard
 
 
 def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
@@ -52,6 +56,47 @@ def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
     main([str(tmp_path), "--matches", "1", "--max-steps", "40"])
     assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
         ((200.0, 160.0), 80, False, False), ((200.0, 160.0), 40, False, False)]
+
+
+def _small_run(run_dir):
+    """A run of the small network in a small pure-RL arena: a checkpoint and a league snapshot."""
+    from models.snapshots import save_policy_weights
+
+    config = TrainConfig()
+    config.model = load_model_config("small")
+    config.env = make_config(map_size=(200.0, 160.0), max_steps=80, nsrl={"navmesh": False, "shooting_rules": False})
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
+    networks = build_policy(config.model).networks
+    checkpoint = save_checkpoint(run_dir / "checkpoints", {"networks": networks.state_dict(), "learner": {},
+                                                           "counters": {"frames": 256, "updates": 1}, "rng": {}}, 1, 5)
+    (run_dir / "snapshots").mkdir()
+    save_policy_weights(networks, run_dir / "snapshots" / "snap-1.pt")
+    return {"run": run_dir, "checkpoint": checkpoint, "snapshot": run_dir / "snapshots" / "snap-1.pt"}
+
+
+@pytest.mark.parametrize("named_by", ["run", "checkpoint", "snapshot"])
+def test_a_policy_player_from_a_run_has_its_sizes_and_plays_in_its_arena(tmp_path, monkeypatch, named_by):
+    from league.players import make_player_factory
+
+    spec = f"policy:{_small_run(tmp_path / 'run')[named_by]}"
+    assert make_player_factory(spec)().frozen.policy.config == load_model_config("small")
+    arenas = []
+    monkeypatch.setattr(evaluate, "play_matches",
+                        lambda a, b, seeds, config: arenas.append(config) or _results(1, 0, 0))
+    main([spec, "--matches", "1"])
+    main([spec, "--matches", "1", "--max-steps", "40"])  # told otherwise
+    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
+        ((200.0, 160.0), 80, False, False), ((200.0, 160.0), 40, False, False)]
+
+
+def test_a_policy_player_that_names_nothing_is_refused_saying_what_was_expected(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([f"policy:{tmp_path / 'nowhere'}"])
+    assert "no such file or run directory; expected a run directory, a checkpoint" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([f"policy:{tmp_path}"])  # a directory that is no run
+    assert "is not a training run" in capsys.readouterr().err
 
 
 def test_a_directory_that_is_not_a_run_is_refused(tmp_path):

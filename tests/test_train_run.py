@@ -49,7 +49,7 @@ def _scalars(run_dir: Path, tag: str) -> list[tuple[int, float]]:
     return [(e.step, e.value) for e in events.Scalars(tag)]
 
 
-def test_the_smoke_experiment_runs_to_the_end_with_tensorboard_and_a_checkpoint(tmp_path):
+def test_the_smoke_experiment_runs_to_the_end_with_tensorboard_its_config_and_hparams_and_a_checkpoint(tmp_path):
     run_dir = tmp_path / "run"
     code, output = _run("+experiment=smoke", f"hydra.run.dir={run_dir}")
     assert code == 0, output[-3000:]
@@ -57,6 +57,12 @@ def test_the_smoke_experiment_runs_to_the_end_with_tensorboard_and_a_checkpoint(
     events.Reload()
     missing = sorted(set(REQUIRED_TAGS) - set(events.Tags()["scalars"]))
     assert not missing, missing
+    config_text = events.Tensors("config/text_summary")[0].tensor_proto.string_val[0].decode()
+    assert "    collector:\n      workers: 1\n      lanes: 4\n" in config_text  # the run's config, as a code block
+    hparams = events.PluginTagToContent("hparams")
+    assert {"_hparams_/experiment", "_hparams_/session_start_info"} <= set(hparams)
+    assert b"hparams/win_rate_mirror" in hparams["_hparams_/experiment"]  # final win rates are its metrics
+    assert b"clip_epsilon" in hparams["_hparams_/session_start_info"]
     assert [s for s, _ in _scalars(run_dir, "progress/updates")][-1] == SMOKE_FRAMES
     state = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])
     assert state["counters"]["frames"] == SMOKE_FRAMES

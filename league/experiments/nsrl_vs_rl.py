@@ -384,14 +384,14 @@ def results_markdown(summary: dict) -> str:
 
 
 def _to_tensorboard(run_dir: Path, summary: dict) -> None:
-    import matplotlib.image
     from torch.utils.tensorboard import SummaryWriter
 
+    from league.figures import figures_to_tensorboard
+
     step = summary["total_frames"]
+    figures_to_tensorboard(run_dir / "tensorboard", {f"nsrl_vs_rl/{name}": run_dir / f"{name}.png"
+                                                     for name in ("winrate", "coverage", "bullets")}, step)
     with SummaryWriter(str(run_dir / "tensorboard")) as writer:
-        for name in ("winrate", "coverage", "bullets"):
-            image = matplotlib.image.imread(run_dir / f"{name}.png")[..., :3]
-            writer.add_image(f"nsrl_vs_rl/{name}", image, global_step=step, dataformats="HWC")
         for arm, a in summary["arms"].items():
             for c in a["winrate"]:
                 writer.add_scalar(f"nsrl_vs_rl/win_rate_{arm}", c["win_rate"], c["frames"])

@@ -152,6 +152,7 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
     training_log = TrainingLog(run_dir, total, config.logger.tensorboard, config.logger.progress_bar,
                                config.logger.console_every, purge_step=counters.frames + 1 if restored else None,
                                start_frames=counters.frames)
+    training_log.describe(config)
     # Matches after a resume differ from those of an uninterrupted run: the workers are seeded anew.
     collector = make_collector(config, run.actor, seed=config.seed + 7919 * counters.updates)
     collect_threads = 1 if config.collector.workers == 0 else learner_threads

@@ -94,6 +94,8 @@ class TrainingLog:
                                                      for k in range(len(OPPONENT_KINDS))}
         self.returns: collections.deque = collections.deque(maxlen=WINDOW)  # the last matches' returns
         self.elo: float | None = None  # the learner's latest rating, in a league run
+        self.hparams: dict | None = None  # set by describe(); written at close against the final win rates
+        self.frames = start_frames
         self.bar = None
         from rich import get_console
 
@@ -106,6 +108,38 @@ class TrainingLog:
             self.task = self.bar.add_task("train", total=total_frames, completed=start_frames, fps=0.0, wins="")
             self.bar.start()
 
+    def describe(self, config) -> None:
+        """The run's config (a ``TrainConfig``) as tensorboard text, and its main hyperparameters for the
+        hparams plugin, written at close with the final win rates as metrics."""
+        from omegaconf import OmegaConf
+
+        if self.writer is None:
+            return
+        text = OmegaConf.to_yaml(OmegaConf.structured(config))
+        self.writer.add_text("config", "    " + text.replace("\n", "\n    "), 0)  # indented: markdown's code block
+        plain = OmegaConf.to_container(OmegaConf.structured(config))
+        self.hparams = {"experiment": config.experiment, "scale": config.scale, "seed": config.seed,
+                        "league.source": config.league.source, "env.max_steps": config.env.max_steps,
+                        "env.map_size": str(list(config.env.map_size)), "model.lstm_size": config.model.lstm_size}
+        for group in ("algo", "collector"):
+            self.hparams |= {f"{group}.{k}": v for k, v in plain[group].items()
+                             if isinstance(v, (int, float, str, bool))}
+
+    def _write_hparams(self, frames: int) -> None:
+        """The hparams plugin's record of this run: its hyperparameters against its final win rates."""
+        from torch.utils.tensorboard.summary import hparams
+
+        metrics = {f"hparams/win_rate_{OPPONENT_KINDS[k]}": float(np.mean([m.outcome == 1 for m in w]))
+                   for k, w in self.recent.items() if w}
+        if self.elo is not None:
+            metrics["hparams/elo_learner"] = self.elo
+        if not metrics:
+            return
+        for summary in hparams(self.hparams, metrics):
+            self.writer._get_file_writer().add_summary(summary)
+        for tag, value in metrics.items():
+            self.writer.add_scalar(tag, value, frames)
+
     def scalar(self, name: str, value: float, step: int) -> None:
         if name == ELO_TAG:
             self.elo = value
@@ -115,6 +149,7 @@ class TrainingLog:
     def update(self, frames: int, updates: int, stats: UpdateStats, speed: Speed,
                matches: list[MatchRecord]) -> None:
         """Everything about one update, at step ``frames`` (the frames collected so far)."""
+        self.frames = frames
         for name in ("loss_objective", "loss_critic", "loss_entropy", "kl_approx", "clip_fraction",
                      "explained_variance", "grad_norm", "learning_rate"):
             self.scalar(f"loss/{name}", getattr(stats, name), frames)
@@ -186,4 +221,6 @@ class TrainingLog:
         if self.bar is not None:
             self.bar.stop()
         if self.writer is not None:
+            if self.hparams is not None:
+                self._write_hparams(self.frames)
             self.writer.close()
