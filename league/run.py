@@ -70,13 +70,8 @@ def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
     saved = to_train_config(OmegaConf.load(saved_file))
     saved.resume = config.resume
     overrides = [o for o in HydraConfig.get().overrides.task if not o.startswith("resume=")]
-    budget = [o for o in overrides if o.split("=", 1)[0].lstrip("+") in BUDGET_KEYS]
-    if budget:  # a resume may raise (or lower) the run's budget: the saved config takes the new one
-        saved.collector.total_frames = config.collector.total_frames
-        saved.time_limit_minutes = config.time_limit_minutes
-        check(saved)
-        saved_file.write_text(OmegaConf.to_yaml(OmegaConf.structured(dataclasses.replace(saved, resume=None))))
-        overrides = [o for o in overrides if o not in budget]
+    budget = {key for key in (o.split("=", 1)[0].lstrip("+") for o in overrides) if key in BUDGET_KEYS}
+    overrides = [o for o in overrides if o.split("=", 1)[0].lstrip("+") not in BUDGET_KEYS]
     if overrides:
         given = OmegaConf.to_container(OmegaConf.structured(config))
         kept = OmegaConf.to_container(OmegaConf.structured(saved))
@@ -96,6 +91,13 @@ def run_config(cfg: DictConfig, run_dir: Path) -> TrainConfig:
         if differences:
             raise ConfigError("resume continues a run with its own config; these overrides would change it: "
                               + "; ".join(differences))
+    if budget:  # a resume may raise (or lower) the run's budget: its saved config takes the new one
+        if "collector.total_frames" in budget:
+            saved.collector.total_frames = config.collector.total_frames
+        if "time_limit_minutes" in budget:
+            saved.time_limit_minutes = config.time_limit_minutes
+        check(saved)
+        saved_file.write_text(OmegaConf.to_yaml(OmegaConf.structured(dataclasses.replace(saved, resume=None))))
     return saved
 
 

@@ -12,11 +12,12 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from league.cli import EXPERIMENTS, TRAIN_GROUPS, group_options
+from league.cli import EXPERIMENTS, TRAIN_GROUPS, check_train_overrides, group_options
 from league.train.checkpoints import list_checkpoints, read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ("+experiment=smoke", "model=small")  # 2,560 frames in 10 updates of 256
+# 768 frames in 3 updates of 256, collected in the learner process: no worker to start
+SMOKE = ("+experiment=smoke", "model=small", "collector.workers=0", "collector.total_frames=768")
 
 
 def _run(module: str, *args: str, timeout: float = 240) -> tuple[int, str]:
@@ -61,10 +62,24 @@ def test_every_experiment_file_has_its_line_in_the_help():
     ("env=smal", "env has no option `smal` (did you mean `small`?); the options are default, quickstart, small"),
     ("+experiment=smok", "experiment has no option `smok` (did you mean `smoke`?)"),
 ])
-def test_a_misspelt_key_or_option_is_named_with_its_nearest_and_makes_no_run_directory(tmp_path, override, named):
+def test_a_misspelt_key_or_option_is_named_with_its_nearest(override, named):
+    assert named in check_train_overrides([override])
+
+
+def test_keys_of_the_schema_free_dicts_lists_and_hydras_flags_pass_the_check():
+    assert check_train_overrides(["algo.entropy_head_coeffs.fire=1.0", "league.opponents=[{kind: random}]",
+                                  "env.nsrl.navmesh=false", "+experiment=smoke", "hydra.run.dir=/tmp/x",
+                                  "--cfg", "job", "resume=/tmp/run"]) is None
+
+
+@pytest.mark.parametrize("override,named", [
+    ("algo.clip_epsilom=0.1", "algo has no key `clip_epsilom` (did you mean `clip_epsilon`?)"),
+    ("env=smal", "env has no option `smal` (did you mean `small`?)"),
+])
+def test_a_misspelt_key_or_option_stops_the_program_before_it_makes_a_run_directory(tmp_path, override, named):
     code, output = _run("league.run", override, f"hydra.run.dir={tmp_path / 'run'}", timeout=60)
     assert code == 2
-    assert named in output
+    assert f"config error: {override}: {named}" in output
     assert "To append to your config use" not in output  # hydra's hint, which fails as well
     assert not (tmp_path / "run").exists()
 
@@ -80,38 +95,46 @@ def test_a_config_error_found_after_hydra_removes_the_run_directory_it_made(tmp_
 
 def test_a_finished_run_ends_with_its_directory_and_the_next_commands(trained_run):
     run_dir, output = trained_run
-    closing = output[output.index("done: 2560 frames, 10 updates"):]
+    closing = output[output.index("done: 768 frames, 3 updates"):]
     for line in (f"run directory: {run_dir}", f"tensorboard --logdir {run_dir}",
                  f"python -m league.evaluate policy:{run_dir} --opponent bt_easy",
                  f"python -m league.export {run_dir} --out policy.onnx",
-                 f"python -m league.run resume={run_dir} collector.total_frames=5120",
-                 f"python -m league.run +experiment=smoke model=small init_from={run_dir}"):
+                 f"python -m league.run resume={run_dir} collector.total_frames=1536",
+                 f"python -m league.run +experiment=smoke model=small collector.workers=0 collector.total_frames=768 "
+                 f"init_from={run_dir}"):
         assert line in closing, closing
     assert "league.report" not in closing  # not a league run: no league.db
 
 
-def test_resuming_a_finished_run_says_so_at_once_and_a_raised_budget_trains_on(trained_run, tmp_path):
+def test_resuming_a_finished_run_says_so_at_once_and_a_budget_with_other_changes_is_refused(trained_run, tmp_path):
     run_dir = shutil.copytree(trained_run[0], tmp_path / "run")
     before = list_checkpoints(run_dir / "checkpoints")
     code, output = _run("league.run", f"resume={run_dir}", timeout=60)
     assert code == 0, output[-3000:]
-    assert f"{run_dir} is finished: 2560 frames, 10 updates" in output
-    assert f"resume={run_dir} collector.total_frames=5120" in output
+    assert f"{run_dir} is finished: 768 frames, 3 updates" in output
+    assert f"resume={run_dir} collector.total_frames=1536" in output
     assert list_checkpoints(run_dir / "checkpoints") == before and "done:" not in output
-
-    code, output = _run("league.run", f"resume={run_dir}", "collector.total_frames=3072")
-    assert code == 0, output[-3000:]
-    final = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
-    assert (final["frames"], final["updates"]) == (3072, 12)
-    assert OmegaConf.load(run_dir / "config.yaml").collector.total_frames == 3072  # the next resume knows
 
     code, output = _run("league.run", f"resume={run_dir}", "collector.total_frames=6144", "algo.lr=0.1", timeout=60)
     assert code == 2 and "algo.lr: run has" in output  # the budget may change, nothing else
+    assert OmegaConf.load(run_dir / "config.yaml").collector.total_frames == 768  # and a refusal changes nothing
+
+
+@pytest.mark.slow
+def test_a_raised_budget_on_resume_trains_on_and_is_kept_for_the_next_resume(trained_run, tmp_path):
+    run_dir = shutil.copytree(trained_run[0], tmp_path / "run")
+    code, output = _run("league.run", f"resume={run_dir}", "collector.total_frames=1280")
+    assert code == 0, output[-3000:]
+    final = read_checkpoint(list_checkpoints(run_dir / "checkpoints")[-1])["counters"]
+    assert (final["frames"], final["updates"]) == (1280, 5)
+    assert OmegaConf.load(run_dir / "config.yaml").collector.total_frames == 1280
+    code, output = _run("league.run", f"resume={run_dir}", timeout=60)
+    assert code == 0 and f"{run_dir} is finished: 1280 frames, 5 updates" in output
 
 
 def test_a_new_run_starts_from_trained_weights_and_refuses_weights_of_another_size(trained_run, tmp_path):
     run_dir = trained_run[0]
-    code, output = _run("league.run", *SMOKE, f"init_from={run_dir}", "collector.total_frames=256",
+    code, output = _run("league.run", *SMOKE[:-1], f"init_from={run_dir}", "collector.total_frames=256",
                         f"hydra.run.dir={tmp_path / 'warm'}")
     assert code == 0, output[-3000:]
     newest = list_checkpoints(run_dir / "checkpoints")[-1]
@@ -178,12 +201,16 @@ def test_league_report_ends_with_what_it_wrote_and_what_comes_next(tmp_path):
 
 # -- python -m league.export -------------------------------------------------------------------------
 
-def test_league_export_help_a_typo_and_its_closing_lines(trained_run, tmp_path):
-    pytest.importorskip("onnxruntime")
+def test_league_export_help_and_a_typo():
     code, output = _run("league.export", "--help", timeout=60)
     assert code == 0 and output.startswith("usage: python -m league.export ")
-    code, output = _run("league.export", str(trained_run[0]) + "x", timeout=60)
+    code, output = _run("league.export", "outputs/no-such-run", timeout=60)
     assert code != 0 and "no such file or run directory" in output and "Traceback" not in output
+
+
+@pytest.mark.slow
+def test_league_export_ends_with_what_it_wrote_and_how_to_play_it(trained_run, tmp_path):
+    pytest.importorskip("onnxruntime")
     out = tmp_path / "policy.onnx"
     code, output = _run("league.export", str(trained_run[0]), "--out", str(out))
     assert code == 0, output[-3000:]

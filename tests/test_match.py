@@ -130,7 +130,7 @@ def test_a_policy_weights_file_makes_a_player_that_plays_a_match(tmp_path):
 
 
 def test_a_missing_policy_file_is_a_clear_error():
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(ValueError, match="runs/none.pt: no such file or run directory; expected a run directory"):
         make_player_factory("policy:runs/none.pt@small")
 
 
