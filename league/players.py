@@ -88,7 +88,7 @@ def _greedy(rest: str) -> tuple[str, bool]:
 
 def make_player_factory(spec: str) -> PlayerFactory:
     """A factory of players from a name: ``random``, a BT level (``bt_easy``, ...),
-    ``policy:<weights file>[@<model preset>][:greedy]`` or ``onnx:<exported .onnx file>[:greedy]``."""
+    ``policy:<run dir|checkpoint|snapshot>[@<model preset>][:greedy]`` or ``onnx:<exported .onnx file>[:greedy]``."""
     if spec == "random":
         return RandomPlayer
     if spec.startswith("policy:"):
