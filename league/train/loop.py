@@ -2,7 +2,7 @@
 
 Read top to bottom, :func:`train` is the whole algorithm:
 
-    restore the newest checkpoint of the run directory (on resume)
+    restore the newest checkpoint of the run directory (on resume), else load init_from's weights (if any)
     loop until collector.total_frames:
         collect     a batch of [lanes, steps] matches, the opponents inside the workers
                     (algo.mode=async: the workers go on collecting while the learner learns)
@@ -12,7 +12,7 @@ Read top to bottom, :func:`train` is the whole algorithm:
         sync        the new weights to the collector's workers
         log         tensorboard scalars, console progress, finished matches
         checkpoint  every logger.checkpoint_seconds (flushing the log first)
-    checkpoint at exit (also when asked to stop: see ``stop``)
+    checkpoint at exit (also when asked to stop: see ``stop``; the last update's weights then stay here)
 """
 
 from __future__ import annotations
