@@ -27,7 +27,6 @@ from envs.spaces import HEAD_NAMES
 from models.config import ModelConfig
 from league.bt import load_level
 from league.matchmaking import OpponentMix
-from league.train.opponents import OPPONENT_KINDS, RANDOM_OPPONENT, SOURCES, STAGE_KNOBS
 
 
 class ConfigError(ValueError):
@@ -242,6 +241,8 @@ def to_train_config(cfg: DictConfig | dict, checked: bool = True) -> TrainConfig
 
 def _check_stage(stage: CurriculumStage, key: str) -> None:
     """One curriculum stage: its opponent, conditions and knob overrides."""
+    from league.train.opponents import RANDOM_OPPONENT, STAGE_KNOBS  # torch: see check()
+
     def finite(v) -> bool:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -272,6 +273,10 @@ def _check_stage(stage: CurriculumStage, key: str) -> None:
 
 def check(config: TrainConfig) -> None:
     """Ranges and names the types cannot express."""
+    # Imported here, not at the top: the opponents module brings torch, and the schema alone (the training
+    # program's check of its command line, its --help) should not wait for it.
+    from league.train.opponents import OPPONENT_KINDS, SOURCES
+
     a, c, g, lg = config.algo, config.collector, config.league, config.logger
     for key in ("gamma", "gae_lambda"):
         _need(0.0 < getattr(a, key) <= 1.0, f"algo.{key}", getattr(a, key), "in (0, 1]")
