@@ -40,9 +40,8 @@ class ArgumentParser(argparse.ArgumentParser):
     """argparse's parser named ``python -m MODULE``, its module docstring as the description, and
     "did you mean" for a misspelt option."""
 
-    def __init__(self, module: str, doc: str | None, **kwargs):
-        super().__init__(prog=prog(module), description=doc, formatter_class=argparse.RawDescriptionHelpFormatter,
-                         **kwargs)
+    def __init__(self, module: str, doc: str | None):
+        super().__init__(prog=prog(module), description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
 
     def error(self, message: str):
         if message.startswith("unrecognized arguments: "):
@@ -160,7 +159,9 @@ def next_commands(run_dir: Path, extension: str | None, again: Iterable[str] = (
     """The closing lines of a training run: where it went and the commands to go on from it.
 
     ``extension``: the override that trains a finished run on (``collector.total_frames=5120``); ``""``
-    for none; None for a run that was stopped, which resumes as it is."""
+    for none; None for a run that was stopped, which resumes as it is. ``again``: the overrides that make
+    a run like this one (its experiment, groups and sizes), for a new run from its weights. An experiment
+    of several runs (``nsrl_vs_rl``'s arms) gets the evaluation commands of each."""
     run = shown_path(run_dir)
     lines = [f"run directory: {run}"]
     lines.append("next:")
@@ -184,7 +185,6 @@ def next_commands(run_dir: Path, extension: str | None, again: Iterable[str] = (
         like = "".join(f"{o} " for o in again)
         lines.append(f"  python -m league.run {like}init_from={run}   # a new run from these weights")
     return lines
-
 
 
 def live_console():
