@@ -27,7 +27,6 @@ from envs.spaces import HEAD_NAMES
 from models.config import ModelConfig
 from league.bt import load_level
 from league.matchmaking import OpponentMix
-from league.train.opponents import OPPONENT_KINDS, RANDOM_OPPONENT, SOURCES, STAGE_KNOBS
 
 
 class ConfigError(ValueError):
@@ -191,6 +190,9 @@ class TrainConfig:
     # run, whatever collector.total_frames says; 0: no limit. benchmarks/learning.py measures by it.
     time_limit_minutes: float = 0.0
     resume: Optional[str] = None  # a run directory to continue (its own config is used)
+    # Trained weights to start a new run from (ML-Agents' --initialize-from): a run directory (its newest
+    # checkpoint), a checkpoint or a snapshot of the same network sizes; the optimizer and counters start fresh
+    init_from: Optional[str] = None
 
     @property
     def frames_per_batch(self) -> int:
@@ -211,8 +213,9 @@ def _need(ok: bool, key: str, value: Any, expected: str) -> None:
         raise ConfigError(f"{key}={value!r}: expected {expected}")
 
 
-def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
-    """The composed config as a checked :class:`TrainConfig`; a bad value raises ConfigError naming its key."""
+def to_train_config(cfg: DictConfig | dict, checked: bool = True) -> TrainConfig:
+    """The composed config as a checked :class:`TrainConfig`; a bad value raises ConfigError naming its key.
+    ``checked=False`` leaves out the range checks (a resume's command line, checked against its run's config)."""
     plain = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
     try:  # hydra's "+key=value" adds keys past the schema: merging plain values onto it again catches them
         merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), plain)
@@ -231,12 +234,15 @@ def to_train_config(cfg: DictConfig | dict) -> TrainConfig:
                          collector=CollectorConfig(**values.pop("collector")), league=LeagueConfig(**league),
                          logger=LoggerConfig(**values.pop("logger")), paper=PaperConfig(**values.pop("paper")),
                          **values)
-    check(config)
+    if checked:
+        check(config)
     return config
 
 
 def _check_stage(stage: CurriculumStage, key: str) -> None:
     """One curriculum stage: its opponent, conditions and knob overrides."""
+    from league.train.opponents import RANDOM_OPPONENT, STAGE_KNOBS  # torch: see check()
+
     def finite(v) -> bool:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -267,6 +273,10 @@ def _check_stage(stage: CurriculumStage, key: str) -> None:
 
 def check(config: TrainConfig) -> None:
     """Ranges and names the types cannot express."""
+    # Imported here, not at the top: the opponents module brings torch, and the schema alone (the training
+    # program's check of its command line, its --help) should not wait for it.
+    from league.train.opponents import OPPONENT_KINDS, SOURCES
+
     a, c, g, lg = config.algo, config.collector, config.league, config.logger
     for key in ("gamma", "gae_lambda"):
         _need(0.0 < getattr(a, key) <= 1.0, f"algo.{key}", getattr(a, key), "in (0, 1]")
@@ -349,6 +359,8 @@ def check(config: TrainConfig) -> None:
         _need(getattr(pp, key) >= 1, f"paper.{key}", getattr(pp, key), ">= 1")
     _need(len(pp.range_distances) > 0 and all(d > 0 for d in pp.range_distances), "paper.range_distances",
           pp.range_distances, "a non-empty list of distances > 0 metres")
+    _need(config.init_from is None or Path(config.init_from).exists(), "init_from", config.init_from,
+          "null, a run directory, a checkpoint or a snapshot file")
     _need(config.threads >= 0, "threads", config.threads, ">= 0")
     _need(config.time_limit_minutes >= 0, "time_limit_minutes", config.time_limit_minutes, ">= 0 (0: no limit)")
     _need(config.device == "cpu" or config.device.startswith("cuda"), "device", config.device,

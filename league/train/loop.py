@@ -2,7 +2,7 @@
 
 Read top to bottom, :func:`train` is the whole algorithm:
 
-    restore the newest checkpoint of the run directory (on resume)
+    restore the newest checkpoint of the run directory (on resume), else load init_from's weights (if any)
     loop until collector.total_frames:
         collect     a batch of [lanes, steps] matches, the opponents inside the workers
                     (algo.mode=async: the workers go on collecting while the learner learns)
@@ -12,7 +12,7 @@ Read top to bottom, :func:`train` is the whole algorithm:
         sync        the new weights to the collector's workers
         log         tensorboard scalars, console progress, finished matches
         checkpoint  every logger.checkpoint_seconds (flushing the log first)
-    checkpoint at exit (also when asked to stop: see ``stop``)
+    checkpoint at exit (also when asked to stop: see ``stop``; the last update's weights then stay here)
 """
 
 from __future__ import annotations
@@ -138,12 +138,21 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
         log.info("resumed from %s at %d frames, update %d", restored[1], run.counters.frames, run.counters.updates)
     elif resume:
         log.warning("%s has no checkpoint yet: starting the run from the beginning", checkpoints)
+    if restored is None and config.init_from is not None:
+        from league.runs import find_weights
+        from models.snapshots import load_policy_weights
+
+        weights = find_weights(config.init_from)
+        load_policy_weights(run.policy.networks, weights.path)
+        run.sync_acting_weights()
+        log.info("weights from %s (init_from); optimizer and counters start fresh", weights.path)
     counters = run.counters
     total = config.collector.total_frames
     # Steps are frames; the checkpoint's own update logged at its frames, so purge only what came after.
     training_log = TrainingLog(run_dir, total, config.logger.tensorboard, config.logger.progress_bar,
                                config.logger.console_every, purge_step=counters.frames + 1 if restored else None,
                                start_frames=counters.frames)
+    training_log.describe(config)
     # Matches after a resume differ from those of an uninterrupted run: the workers are seeded anew.
     collector = make_collector(config, run.actor, seed=config.seed + 7919 * counters.updates)
     collect_threads = 1 if config.collector.workers == 0 else learner_threads
@@ -169,7 +178,9 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
             stats = run.learner.update(sequences, progress=counters.frames / total)
             run.sync_acting_weights()
             lag = policy_lag(data, pushed)
-            if config.collector.workers > 0:
+            # Not when stopping: a Ctrl-C has reached the workers too, and each dead one would be waited for
+            # (TorchRL's weight-sync timeout, 60 s a worker); the run ends after this update anyway.
+            if config.collector.workers > 0 and not stop.is_set():
                 collector.update_policy_weights_(run.actor)
                 pushed += 1
             learned = time.perf_counter()
@@ -201,7 +212,7 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
         training_log.close()
         _shutdown(collector)
     if stop.is_set():
-        log.warning("stopped at %d frames; continue with: python -m league.run resume=%s", counters.frames, run_dir)
+        log.warning("stopped at %d frames, update %d", counters.frames, counters.updates)
         return counters
     log.info("done: %d frames, %d updates, %d matches in %.0f s", counters.frames, counters.updates,
              counters.matches, counters.seconds)

@@ -3,8 +3,10 @@
 :func:`finished_matches` reads the matches that ended in a collected batch
 (one :class:`MatchRecord` each, from the learner's seat). :class:`TrainingLog`
 writes every update's scalars to tensorboard at ``step = frames`` and keeps
-the console informed (a live bar on a terminal, a line every few updates
-elsewhere). On resume it reopens the same tensorboard directory with
+the console informed: a live bar on a terminal, and a summary line every
+``logger.console_every`` updates (the rolling return, the win rate by
+opponent kind, the learner's Elo in a league run), as ``mlagents-learn``
+prints its own. On resume it reopens the same tensorboard directory with
 ``purge_step`` at the checkpoint's frames: events a killed run wrote after
 its last checkpoint are hidden, so no step is counted twice; the log is
 flushed before every checkpoint, so none before it is lost.
@@ -14,7 +16,6 @@ from __future__ import annotations
 
 import collections
 import logging
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,8 @@ from league.train.opponents import OPPONENT_KINDS
 from league.train.ppo import UpdateStats
 
 log = logging.getLogger(__name__)
-WINDOW = 100  # matches per opponent kind behind each rate
+WINDOW = 100  # matches per opponent kind behind each rate, and behind the rolling return
+ELO_TAG = "league/elo_learner"  # the league's scalar (league.manager) that the summary line shows
 
 
 @dataclass(frozen=True)
@@ -90,8 +92,14 @@ class TrainingLog:
         self.console_every = console_every
         self.recent: dict[int, collections.deque] = {k: collections.deque(maxlen=WINDOW)
                                                      for k in range(len(OPPONENT_KINDS))}
+        self.returns: collections.deque = collections.deque(maxlen=WINDOW)  # the last matches' returns
+        self.elo: float | None = None  # the learner's latest rating, in a league run
+        self.hparams: dict | None = None  # set by describe(); written at close against the final win rates
+        self.frames = start_frames
         self.bar = None
-        if progress_bar and sys.stderr.isatty():
+        from rich import get_console
+
+        if progress_bar and get_console().is_terminal:  # the console that league.cli.live_console logs above
             from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
             self.bar = Progress(TextColumn("[bold]train"), BarColumn(), TextColumn("{task.completed:,}/{task.total:,} "
@@ -100,13 +108,48 @@ class TrainingLog:
             self.task = self.bar.add_task("train", total=total_frames, completed=start_frames, fps=0.0, wins="")
             self.bar.start()
 
+    def describe(self, config) -> None:
+        """The run's config (a ``TrainConfig``) as tensorboard text, and its main hyperparameters for the
+        hparams plugin, written at close with the final win rates as metrics."""
+        from omegaconf import OmegaConf
+
+        if self.writer is None:
+            return
+        text = OmegaConf.to_yaml(OmegaConf.structured(config))
+        self.writer.add_text("config", "    " + text.replace("\n", "\n    "), 0)  # indented: markdown's code block
+        plain = OmegaConf.to_container(OmegaConf.structured(config))
+        self.hparams = {"experiment": config.experiment, "scale": config.scale, "seed": config.seed,
+                        "league.source": config.league.source, "env.max_steps": config.env.max_steps,
+                        "env.map_size": str(list(config.env.map_size)), "model.lstm_size": config.model.lstm_size}
+        for group in ("algo", "collector"):
+            self.hparams |= {f"{group}.{k}": v for k, v in plain[group].items()
+                             if isinstance(v, (int, float, str, bool))}
+
+    def _write_hparams(self, frames: int) -> None:
+        """The hparams plugin's record of this run: its hyperparameters against its final win rates."""
+        from torch.utils.tensorboard.summary import hparams
+
+        metrics = {f"hparams/win_rate_{OPPONENT_KINDS[k]}": float(np.mean([m.outcome == 1 for m in w]))
+                   for k, w in self.recent.items() if w}
+        if self.elo is not None:
+            metrics["hparams/elo_learner"] = self.elo
+        if not metrics:
+            return
+        for summary in hparams(self.hparams, metrics):
+            self.writer._get_file_writer().add_summary(summary)
+        for tag, value in metrics.items():
+            self.writer.add_scalar(tag, value, frames)
+
     def scalar(self, name: str, value: float, step: int) -> None:
+        if name == ELO_TAG:
+            self.elo = value
         if self.writer is not None and np.isfinite(value):
             self.writer.add_scalar(name, value, step)
 
     def update(self, frames: int, updates: int, stats: UpdateStats, speed: Speed,
                matches: list[MatchRecord]) -> None:
         """Everything about one update, at step ``frames`` (the frames collected so far)."""
+        self.frames = frames
         for name in ("loss_objective", "loss_critic", "loss_entropy", "kl_approx", "clip_fraction",
                      "explained_variance", "grad_norm", "learning_rate"):
             self.scalar(f"loss/{name}", getattr(stats, name), frames)
@@ -126,6 +169,7 @@ class TrainingLog:
     def _matches(self, matches: list[MatchRecord], frames: int) -> None:
         for record in matches:
             self.recent[record.opponent_kind].append(record)
+            self.returns.append(record.episode_return)
         if not matches:
             return
         self.scalar("episode/return", float(np.mean([m.episode_return for m in matches])), frames)
@@ -152,13 +196,22 @@ class TrainingLog:
         return " ".join(f"{OPPONENT_KINDS[k]} {100 * np.mean([m.outcome == 1 for m in w]):.0f}%"
                         for k, w in self.recent.items() if w)
 
+    def summary(self, frames: int, updates: int, speed: Speed) -> str:
+        """The console's line: ``update 20, 5,120 frames, 290 frames/s, return -3.12 (last 100 matches),
+        wins: mirror 0% bt 45%, Elo 1034``."""
+        line = f"update {updates}, {frames:,} frames, {speed.total:,.0f} frames/s"
+        if not self.returns:
+            return line + ", no match finished yet"
+        line += (f", return {np.mean(self.returns):.2f} (last {len(self.returns)} matches), "
+                 f"wins: {self.win_rates()}")
+        return line + (f", Elo {self.elo:.0f}" if self.elo is not None else "")
+
     def _console(self, frames: int, updates: int, stats: UpdateStats, speed: Speed) -> None:
         if self.bar is not None:
             self.bar.update(self.task, completed=frames, fps=speed.total, wins=self.win_rates())
-        elif updates % self.console_every == 0:
-            log.info("update %d, %d frames, %.0f frames/s (collect %.0f, learn %.0f), entropy %.2f, kl %.4f, "
-                     "wins: %s", updates, frames, speed.total, speed.collect, speed.learn, stats.entropy,
-                     stats.kl_approx, self.win_rates() or "no match finished yet")
+        if updates % self.console_every == 0:
+            log.info("%s; entropy %.2f, kl %.4f", self.summary(frames, updates, speed), stats.entropy,
+                     stats.kl_approx)
 
     def flush(self) -> None:
         if self.writer is not None:
@@ -168,4 +221,6 @@ class TrainingLog:
         if self.bar is not None:
             self.bar.stop()
         if self.writer is not None:
+            if self.hparams is not None:
+                self._write_hparams(self.frames)
             self.writer.close()
