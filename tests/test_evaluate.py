@@ -51,7 +51,7 @@ def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
                                                "counters": {"frames": 256, "updates": 1}}, 1, keep=5)
     arenas = []
     monkeypatch.setattr(evaluate, "play_matches",
-                        lambda a, b, seeds, config, replays: arenas.append(config) or _results(1, 0, 0))
+                        lambda a, b, seeds, config, replays=None: arenas.append(config) or _results(1, 0, 0))
     main([str(tmp_path), "--matches", "1"])
     main([str(tmp_path), "--matches", "1", "--max-steps", "40"])
     assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
@@ -83,7 +83,7 @@ def test_a_policy_player_from_a_run_has_its_sizes_and_plays_in_its_arena(tmp_pat
     assert make_player_factory(spec)().frozen.policy.config == load_model_config("small")
     arenas = []
     monkeypatch.setattr(evaluate, "play_matches",
-                        lambda a, b, seeds, config: arenas.append(config) or _results(1, 0, 0))
+                        lambda a, b, seeds, config, replays=None: arenas.append(config) or _results(1, 0, 0))
     main([spec, "--matches", "1"])
     main([spec, "--matches", "1", "--max-steps", "40"])  # told otherwise
     assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
