@@ -7,9 +7,11 @@ publishes the league's first version for the collector workers
 :class:`LeagueManager` gives ``train()`` its hooks:
 
 ``on_update(networks, counters)``
-    a snapshot every few updates (saved, then registered; never taken twice,
-    so an update replayed after a resume keeps the snapshot it took before
-    the kill); in a curriculum, every ``league.eval_every`` updates (more
+    a snapshot every few updates (saved and fsynced, then registered with the
+    learner's online rating as its start, its path relative to the run
+    directory), followed by its evaluation round against each BT level
+    (``league.snapshot_eval_matches`` each, recorded as the snapshot's own
+    matches, purpose ``eval``); in a curriculum, every ``league.eval_every`` updates (more
     often in a run too short for ``league.min_evaluations``) an evaluation
     round of the current stage (its opponent and conditions), recorded with
     purpose ``eval``, which moves the stage up once its win rate reaches
@@ -19,11 +21,21 @@ publishes the league's first version for the collector workers
     The stage's index lives in the store (state ``curriculum_stage``), so it
     survives a resume.
 ``on_matches(matches)``
-    every finished training match into the store, mirror matches included
-    (the learner against itself: kept, not rated); then the league is
-    published, while the workers wait for the next batch; returns the
-    tensorboard scalars: the learner's online Elo, the opponent mix, the win
-    rate per spawn region and the curriculum's level and evaluation win rate.
+    every finished training match into the store with the policy version
+    that played it, mirror matches included (the learner against itself:
+    kept, not rated); then the league is published, while the workers wait
+    for the next batch; returns the tensorboard scalars: the learner's online
+    Elo, each new snapshot's fitted Elo, the opponent mix, the win rate per
+    spawn region and the curriculum's level and evaluation win rate.
+
+On a fresh run :func:`open_league` first plays the **calibration** matches
+(``league.calibration_matches`` per pair of BT levels, purpose
+``calibration``), so the fit rates the levels around the one anchored level
+in this arena. On a resume it cuts the store back to the version published
+with the checkpoint the run resumes from (``LeagueStore.cut_back``): the
+matches, snapshots and evaluation rounds of the killed part of the run are
+gone, so none is counted twice and no snapshot of a lost branch stays in
+the pool; a snapshot whose file cannot be read is retired with a warning.
 """
 
 from __future__ import annotations
@@ -38,10 +50,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from league.elo import BT_ANCHORS
+from league.elo import ANCHOR, BT_ANCHORS
 from league.matchmaking import NUM_REGIONS, curriculum_floor, next_curriculum_stage
-from league.report import DB_NAME
-from league.store import LeagueStore
+from league.report import DB_NAME, fitted_ratings
+from league.store import LeagueStore, Published
 from league.train.opponents import (LEARNER_NAME, OPPONENT_KINDS, RANDOM_OPPONENT, STAGE_KEY, StageSource,
                                     stage_overrides, stage_player)
 
@@ -55,6 +67,8 @@ SCORES = {1: 1.0, 0: 0.5, -1: 0.0}  # the learner's outcome -> its score in the 
 MIX_WINDOW = 200  # recent training matches behind the opponent-mix scalars
 REGION_WINDOW = 100  # recent matches per spawn region behind its win rate
 EVAL_SEED = 104_729  # evaluation round seeds: seed + EVAL_SEED * updates, apart from the workers' seeds
+SNAPSHOT_EVAL_SEED = 130_363  # a snapshot's evaluation round: seed + SNAPSHOT_EVAL_SEED * updates + level index
+CALIBRATION_SEED = 7_368_787  # the calibration matches' seeds start at seed + CALIBRATION_SEED
 LEAGUE_KINDS = ("mirror", "snapshot", "bt")  # the opponent kinds a league plays
 
 
@@ -74,17 +88,32 @@ class EvalMatch:
 Evaluator = Callable[[nn.Module, "CurriculumStage", int, int], list[EvalMatch]]
 
 
-def open_league(config, run_dir: Path) -> LeagueStore:
+def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueStore:
     """The run's store with the learner, the BT levels and the curriculum stages' opponents registered, the
     curriculum's stage set (on a fresh run: its first), and a version published; points ``config.league.store``
-    at it. A stage that overrides a level's knobs plays as a player of its own (``stage_player``)."""
+    at it. A stage that overrides a level's knobs plays as a player of its own (``stage_player``).
+
+    ``resume_at``: the update of the checkpoint a resumed run restarts from (0: none); the store is cut back
+    to the version published then. Then the BT levels are calibrated (once per run), and snapshots whose
+    files cannot be read are retired."""
     path = run_dir / DB_NAME
     config.league.store = str(path.resolve())
     store = LeagueStore(path)
+    if resume_at is not None:
+        cut_back(store, run_dir, resume_at)
     if store.player(LEARNER_NAME) is None:
         store.add_player(LEARNER_NAME, "learner", meta={"experiment": config.experiment})
+    calibrated = config.league.calibration_matches > 0
     for name, rating in BT_ANCHORS.items():
-        store.add_player(name, "bt", anchored_rating=rating)  # identical BT levels: no-op on resume
+        if store.player(name) is not None:  # registered before (an older store's anchors): kept as they are
+            continue
+        if not calibrated or name == ANCHOR[0]:
+            store.add_player(name, "bt", anchored_rating=ANCHOR[1] if calibrated else rating)
+        else:  # rated by the fit from the calibration matches; online, it starts at its old anchor
+            store.add_player(name, "bt", rating=rating, meta={"level": name, "calibrated": True})
+    if calibrated:
+        calibrate(store, config.env, config.league.calibration_matches, config.seed + CALIBRATION_SEED)
+    retire_unreadable_snapshots(store)
     stages = config.league.curriculum
     for stage in stages:
         name, kind = stage_player(stage)
@@ -96,6 +125,65 @@ def open_league(config, run_dir: Path) -> LeagueStore:
     last = store.published()
     store.publish(last.update if last else 0, **_facts(store, stages))
     return store
+
+
+def cut_back(store: LeagueStore, run_dir: Path, update: int) -> None:
+    """Back to the version published at ``update`` (that of the checkpoint a run resumes from; 0: before
+    any checkpoint, the league as first published), deleting the files of the snapshots taken after it."""
+    mark = store.mark(update)
+    if mark is None:
+        if update > 0:
+            log.warning("%s: no version published at update %d (an older store): the store is kept as it is",
+                        store.path, update)
+            return
+        mark = Published(0, 0, 0, 0, {})  # killed before the first version: nothing of it is kept
+    matches, players = store.cut_back(mark)
+    for p in players:
+        if p.path:
+            store.file(p.path).unlink(missing_ok=True)
+    if matches or players:
+        log.warning("resume at update %d: the store is cut back to it; %d matches and the players %s of the "
+                    "killed session after its checkpoint are dropped", update, len(matches),
+                    [p.name for p in players])
+
+
+def calibrate(store: LeagueStore, arena, matches: int, seed: int) -> None:
+    """``matches`` matches of every pair of BT levels in the run's arena (regions in turn, sides swapped),
+    recorded with purpose ``calibration``; nothing when the store holds them already (a resume)."""
+    from envs import parallel_env
+    from league.bt import load_level
+    from league.match import play_matches
+    from league.players import BTPlayer
+
+    if store.matches(purpose="calibration", last=1):
+        return
+    env = parallel_env(config=arena)
+    levels = list(BT_ANCHORS)
+    for i, a in enumerate(levels):
+        for b in levels[i + 1:]:
+            results = play_matches(lambda a=a: BTPlayer(load_level(a), arena.decision_hz),
+                                   lambda b=b: BTPlayer(load_level(b), arena.decision_hz),
+                                   seeds=range(seed, seed + matches), env=env)
+            seed += matches
+            for r in results.records:
+                store.record_match(a, b, r.score_a, side_a=r.side_a, region=r.region, length=r.length, frames=0,
+                                   seed=r.seed, purpose="calibration")
+            log.info("calibration: %s", results.summary())
+    env.close()
+
+
+def retire_unreadable_snapshots(store: LeagueStore) -> None:
+    """Retire, with a warning, every snapshot in the pool whose file is missing or not a whole torch file
+    (a truncated write): the run goes on without it."""
+    from models.snapshots import unreadable_reason
+
+    for p in store.players(kind="snapshot"):
+        if p.retired:
+            continue
+        reason = unreadable_reason(store.file(p.path)) if p.path else "no file"
+        if reason is not None:
+            log.warning("snapshot %s retired from the pool: %s", p.name, reason)
+            store.retire(p.name, reason)
 
 
 def _stored_stage(store: LeagueStore, stages, path: Path) -> int:
@@ -132,6 +220,8 @@ class LeagueManager:
         g = config.league
         self.snapshots = run_dir / "snapshots"
         self.snapshots.mkdir(exist_ok=True)
+        for leftover in self.snapshots.glob("*.tmp"):  # a write killed half-way
+            leftover.unlink(missing_ok=True)
         updates = config.collector.total_frames // config.frames_per_batch
         self.snapshot_every = max(1, min(g.snapshot_every, updates // max(g.min_snapshots, 1)))
         self.eval_every = max(1, min(g.eval_every, updates // max(g.min_evaluations, 1)))
@@ -144,6 +234,7 @@ class LeagueManager:
         self.by_region = [collections.deque(maxlen=REGION_WINDOW) for _ in range(NUM_REGIONS)]  # learner won?
         self._shown: set[str] = set()  # snapshots with a mix scalar last time
         self._pending: dict[str, float] = {}  # scalars of this update's on_update, returned by on_matches
+        self._unfitted: str | None = None  # a snapshot taken by this update's on_update, its fit logged by on_matches
         kinds = {p.name: p.kind for p in store.players()}
         for m in store.matches(purpose="train", last=MIX_WINDOW):  # a resumed run's windows go on where they were
             self._remember("mirror" if not m.rated else kinds[m.player_b], m.player_b, m.region, m.score_a == 1.0)
@@ -172,8 +263,13 @@ class LeagueManager:
             opponent = self._name(m.opponent_id)  # the learner's own id in a mirror match
             self.store.record_match(LEARNER_NAME, opponent, SCORES[m.outcome], side_a=m.learner_slot,
                                     region=m.region, length=m.steps, frames=self.frames, seed=m.seed,
-                                    purpose="train")
+                                    purpose="train", version=m.policy_version)
             self._remember(OPPONENT_KINDS[m.opponent_kind], opponent, m.region, m.outcome == 1)
+        if self._unfitted is not None:  # with this batch in: the matches of the versions nearest it
+            fit = fitted_ratings(self.store.players(), self.store.matches()).get(self._unfitted, np.nan)
+            if np.isfinite(fit):
+                self._pending["league/elo_fit_snapshot"] = fit
+            self._unfitted = None
         # the train() loop asks the (synchronous) workers for the next batch only after this returns
         self.store.publish(self.updates, **_facts(self.store, self.stages))
         scalars, self._pending = {**self._pending, **self.scalars()}, {}
@@ -197,10 +293,25 @@ class LeagueManager:
         name = f"snap-{counters.updates}"
         if self.store.player(name) is not None:  # taken before a kill, replayed on resume: never altered
             return
-        path = self.snapshots / f"{name}.pt"
-        save_policy_weights(networks, path)
-        self.store.add_player(name, "snapshot", frames=counters.frames, parent=LEARNER_NAME, path=str(path.resolve()))
+        relative = f"{self.snapshots.name}/{name}.pt"  # to the run directory: a moved run still finds it
+        save_policy_weights(networks, self.snapshots / f"{name}.pt")
+        self.store.add_player(name, "snapshot", frames=counters.frames, parent=LEARNER_NAME, path=relative,
+                              rating=self.store.player(LEARNER_NAME).rating, meta={"version": counters.updates})
         log.info("snapshot %s at %d frames", name, counters.frames)
+        matches = self.config.league.snapshot_eval_matches
+        for i, level in enumerate(BT_ANCHORS if matches else ()):
+            self._rate_snapshot(name, networks, counters, level, matches,
+                                self.config.seed + SNAPSHOT_EVAL_SEED * counters.updates + i)
+        self._unfitted = name
+
+    def _rate_snapshot(self, name: str, networks: nn.Module, counters, level: str, matches: int, seed: int) -> None:
+        """The snapshot's evaluation round against one BT level, in the arena's conditions: its own matches."""
+        from league.train.config import CurriculumStage
+
+        results = self.evaluator(networks, CurriculumStage(opponent=level), matches, seed)
+        for r in results:
+            self.store.record_match(name, level, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
+                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval")
 
     def _evaluate(self, networks: nn.Module, counters) -> None:
         g, stage = self.config.league, self.stage
@@ -209,7 +320,8 @@ class LeagueManager:
                                  self.config.seed + EVAL_SEED * counters.updates)
         for r in results:
             self.store.record_match(LEARNER_NAME, name, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
-                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval")
+                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval",
+                                    version=counters.updates)
         rate = sum(r.outcome == 1 for r in results) / max(len(results), 1)
         floor = curriculum_floor([s.floor for s in self.stages], stage)
         new = next_curriculum_stage(stage, len(self.stages), rate, len(results), g.curriculum_threshold,
@@ -224,10 +336,11 @@ class LeagueManager:
         self._pending["curriculum/eval_win_rate"] = rate
 
     def scalars(self) -> dict[str, float]:
-        """Tensorboard: ``league/elo_learner`` (online), ``mix/kind_<kind>`` and ``mix/<opponent>`` (share of
+        """Tensorboard: ``league/elo_online_learner`` (the learner's online rating; the report's is the batch
+        fit, logged for each new snapshot as ``league/elo_fit_snapshot``), ``mix/kind_<kind>`` and ``mix/<opponent>`` (share of
         the recent training matches; a snapshot's share from its first match on, 0 once it is out of the
         window), ``region/win_rate_<r>`` (recent non-mirror matches) and ``curriculum/stage`` (index)."""
-        out = {"league/elo_learner": self.store.player(LEARNER_NAME).rating}
+        out = {"league/elo_online_learner": self.store.player(LEARNER_NAME).rating}
         if self.recent:
             n = len(self.recent)
             kinds = collections.Counter(kind for kind, _ in self.recent)

@@ -108,7 +108,10 @@ def main(cfg: DictConfig) -> None:
     if config.league.source != "league":
         train(config, run_dir, resume=config.resume is not None, stop=stop)
         return
-    store = open_league(config, run_dir)
+    from league.train.checkpoints import latest_update
+
+    # a resume cuts the league back to the checkpoint it restarts from
+    store = open_league(config, run_dir, latest_update(run_dir / "checkpoints") if config.resume else None)
     try:
         on_update, on_matches = league_hooks(config, run_dir, store)
         train(config, run_dir, resume=config.resume is not None, stop=stop, on_matches=on_matches,
@@ -117,11 +120,12 @@ def main(cfg: DictConfig) -> None:
         store.close()
 
 
-def open_league(config: TrainConfig, run_dir: Path):
-    """The run's league store (RUN_DIR/league.db, kept on resume); see ``league.manager.open_league``."""
+def open_league(config: TrainConfig, run_dir: Path, resume_at: int | None = None):
+    """The run's league store (RUN_DIR/league.db, kept on resume, cut back to the checkpoint's update
+    ``resume_at``); see ``league.manager.open_league``."""
     from league.manager import open_league as open_store
 
-    return open_store(config, run_dir)
+    return open_store(config, run_dir, resume_at)
 
 
 def league_hooks(config: TrainConfig, run_dir: Path, store, evaluator=None):

@@ -1,12 +1,14 @@
 """The league's memory: one SQLite database in the run directory.
 
 Tables: ``players`` (every learner, snapshot, behaviour tree and baseline,
-with its online rating), ``matches`` (who played whom, from which spawn slot,
-in which region, the result, length, frames trained at the time, seed, and
-whether it was a training or an evaluation match) and ``state`` (small
-key-value facts such as the curriculum's current level). A match of a player
-against itself (mirror self-play: ``player_a == player_b``) is kept in the
-history and moves no rating.
+with its online rating, the rating it started at, and whether it has left the
+pool), ``matches`` (who played whom, from which spawn slot, in which region,
+the result, length, frames trained at the time, seed, the learner's policy
+version that played it, and whether it was a training, evaluation or
+calibration match), ``versions`` (every published version's marks) and
+``state`` (small key-value facts such as the curriculum's current stage). A
+match of a player against itself (mirror self-play: ``player_a == player_b``)
+is kept in the history and moves no rating.
 
 The learner process **publishes** the league between batches
 (:meth:`LeagueStore.publish`): a numbered version that marks the last player
@@ -17,7 +19,11 @@ depend on when they read.
 
 Each write is one transaction, and the database runs in WAL mode: a run
 killed at any moment leaves a database that opens with every committed match,
-and a report can read it while the run writes.
+and a report can read it while the run writes. A resumed run cuts the store
+back to the version published with its checkpoint (:meth:`LeagueStore.cut_back`),
+so the killed part of a run leaves neither matches nor snapshots behind.
+``LeagueStore(path, readonly=True)`` (the report) never writes; a missing,
+empty or corrupt file is a :class:`StoreError` naming it.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ from typing import Any, Iterable
 from league.elo import DEFAULT_RATING, MatchResult, online_update, replay_online
 
 PLAYER_KINDS = ("learner", "snapshot", "bt", "random")
-MATCH_PURPOSES = ("train", "eval")
+# train: the learner's training matches; eval: evaluation rounds; calibration: BT level against BT level
+MATCH_PURPOSES = ("train", "eval", "calibration")
 PUBLISHED = "published"  # state key of the latest published version
 
 _SCHEMA = """
@@ -46,7 +53,9 @@ CREATE TABLE IF NOT EXISTS players (
     anchored_rating REAL,
     rating REAL NOT NULL,
     created REAL NOT NULL,
-    meta TEXT NOT NULL DEFAULT '{}'
+    meta TEXT NOT NULL DEFAULT '{}',
+    initial_rating REAL,
+    retired TEXT
 );
 CREATE TABLE IF NOT EXISTS matches (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -59,11 +68,28 @@ CREATE TABLE IF NOT EXISTS matches (
     frames INTEGER NOT NULL,
     seed INTEGER NOT NULL,
     purpose TEXT NOT NULL,
-    created REAL NOT NULL
+    created REAL NOT NULL,
+    version INTEGER
 );
 CREATE INDEX IF NOT EXISTS matches_by_players ON matches(player_a, player_b);
 CREATE TABLE IF NOT EXISTS state (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS versions (
+    version INTEGER PRIMARY KEY,
+    updates INTEGER NOT NULL,
+    players INTEGER NOT NULL,
+    matches INTEGER NOT NULL,
+    facts TEXT NOT NULL
+);
 """
+# Columns added since the first stores: (table, column, declaration); an older store gains them when
+# opened for writing, and reads as NULL there when opened read-only.
+_ADDED = (("players", "initial_rating", "REAL"), ("players", "retired", "TEXT"), ("matches", "version", "INTEGER"))
+_PLAYER_COLUMNS = "name, kind, frames, parent, path, anchored_rating, rating, meta, initial_rating, retired"
+_MATCH_COLUMNS = "id, player_a, player_b, side_a, region, score_a, length, frames, seed, purpose, version"
+
+
+class StoreError(ValueError):
+    """A league store that cannot be read: missing, empty, or not a league database; the message names it."""
 
 
 @dataclass(frozen=True)
@@ -76,10 +102,18 @@ class PlayerRecord:
     anchored_rating: float | None
     rating: float
     meta: dict
+    initial_rating: float | None = None  # the online rating it started at (None: its anchor, or DEFAULT_RATING)
+    retired: str | None = None  # why it left the pool (a snapshot that cannot be loaded); None: in it
 
     @property
     def anchored(self) -> bool:
         return self.anchored_rating is not None
+
+    @property
+    def start_rating(self) -> float:
+        if self.anchored:
+            return self.anchored_rating
+        return DEFAULT_RATING if self.initial_rating is None else self.initial_rating
 
 
 @dataclass(frozen=True)
@@ -94,6 +128,7 @@ class MatchRecord:
     frames: int
     seed: int
     purpose: str
+    version: int | None = None  # the learner's policy version (updates) whose weights played; None: not the learner
 
     def as_result(self) -> MatchResult:
         return MatchResult(self.player_a, self.player_b, self.score_a)
@@ -116,21 +151,47 @@ class Published:
 
 
 class LeagueStore:
-    """Players, matches and league state in ``path`` (created when missing)."""
+    """Players, matches and league state in ``path`` (created when missing); with ``readonly``, an
+    existing store read without writing anything (:class:`StoreError` when it is missing, empty or
+    not a league store)."""
 
-    def __init__(self, path: str | Path, k_factor: float = 16.0):
+    def __init__(self, path: str | Path, k_factor: float = 16.0, readonly: bool = False):
         self.path = Path(path)
         self.k_factor = k_factor
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        # check_same_thread off: a Ray actor (collector=ray) runs its calls on threads of its own, one at a time.
-        self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(_SCHEMA)
+        self.readonly = readonly
+        if readonly:
+            self._db = _open_readonly(self.path)
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            # check_same_thread off: a Ray actor (collector=ray) runs its calls on threads of its own, one at a time.
+            self._db = sqlite3.connect(self.path, timeout=30.0, isolation_level=None, check_same_thread=False)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(_SCHEMA)
+            for table, column, declaration in _ADDED:
+                if column not in self._table_columns(table):
+                    self._db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {declaration}")
+        present = {t: self._table_columns(t) for t in ("players", "matches")}
+        added = {column for table, column, _ in _ADDED if column not in present[table]}
+        self._player_columns = ", ".join(c if c not in added else f"NULL AS {c}" for c in _PLAYER_COLUMNS.split(", "))
+        self._match_columns = ", ".join(c if c not in added else f"NULL AS {c}" for c in _MATCH_COLUMNS.split(", "))
+
+    def _table_columns(self, table: str) -> set[str]:
+        return {row[1] for row in self._db.execute(f"PRAGMA table_info({table})").fetchall()}
 
     def close(self) -> None:
         self._db.close()
+
+    def file(self, path: str) -> Path:
+        """A player's file (a snapshot's weights) from its stored path: relative to the run directory (the
+        store's). An older store's absolute path is read as the file of that name in this run's
+        ``snapshots/`` where there is one, so a moved or copied run reads its own files."""
+        stored = Path(path)
+        if stored.is_absolute():
+            own = self.path.parent / "snapshots" / stored.name
+            return own if own.is_file() else stored
+        return self.path.parent / stored
 
     @contextmanager
     def _transaction(self):
@@ -153,12 +214,17 @@ class LeagueStore:
     # -- players -------------------------------------------------------------------
 
     def add_player(self, name: str, kind: str, frames: int = 0, parent: str | None = None, path: str | None = None,
-                   anchored_rating: float | None = None, meta: dict | None = None) -> PlayerRecord:
+                   anchored_rating: float | None = None, meta: dict | None = None,
+                   rating: float | None = None) -> PlayerRecord:
         """Register a player; registering an existing name again is an error
-        (a snapshot is never altered), except for an identical behaviour tree."""
+        (a snapshot is never altered), except for an identical behaviour tree.
+        ``rating``: the online rating it starts at (a new snapshot: the learner's); default
+        its anchor, else DEFAULT_RATING."""
         if kind not in PLAYER_KINDS:
             raise ValueError(f"player {name!r}: kind {kind!r}, expected one of {PLAYER_KINDS}")
-        rating = anchored_rating if anchored_rating is not None else DEFAULT_RATING
+        if anchored_rating is not None and rating is not None:
+            raise ValueError(f"player {name!r}: an anchored player starts at its anchor; give no rating")
+        start = anchored_rating if anchored_rating is not None else (DEFAULT_RATING if rating is None else rating)
         existing = self.player(name)
         if existing is not None:
             if existing.kind == kind and existing.anchored_rating == anchored_rating and kind in ("bt", "random"):
@@ -166,15 +232,19 @@ class LeagueStore:
             raise ValueError(f"player {name!r} is already registered (as {existing.kind}); players are never altered")
         with self._transaction():
             self._db.execute(
-                "INSERT INTO players (name, kind, frames, parent, path, anchored_rating, rating, created, meta) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (name, kind, int(frames), parent, path, anchored_rating, rating, time.time(),
-                 json.dumps(meta or {}, sort_keys=True)))
+                "INSERT INTO players (name, kind, frames, parent, path, anchored_rating, rating, created, meta, "
+                "initial_rating) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (name, kind, int(frames), parent, path, anchored_rating, start, time.time(),
+                 json.dumps(meta or {}, sort_keys=True), None if anchored_rating is not None else start))
         return self.player(name)
 
+    def retire(self, name: str, reason: str) -> None:
+        """Take a player out of the pool (matchmaking skips it); its matches stay in the history."""
+        with self._transaction():
+            self._db.execute("UPDATE players SET retired = ? WHERE name = ?", (reason, name))
+
     def player(self, name: str) -> PlayerRecord | None:
-        row = self._db.execute("SELECT name, kind, frames, parent, path, anchored_rating, rating, meta "
-                               "FROM players WHERE name = ?", (name,)).fetchone()
+        row = self._db.execute(f"SELECT {self._player_columns} FROM players WHERE name = ?", (name,)).fetchone()
         return None if row is None else _player(row)
 
     def players(self, kind: str | None = None, through: int | None = None) -> list[PlayerRecord]:
@@ -186,7 +256,7 @@ class LeagueStore:
         if through is not None:
             clauses.append("rowid <= ?")
             params.append(int(through))
-        query = ("SELECT name, kind, frames, parent, path, anchored_rating, rating, meta FROM players"
+        query = (f"SELECT {self._player_columns} FROM players"
                  + (" WHERE " + " AND ".join(clauses) if clauses else "") + " ORDER BY rowid")
         return [_player(r) for r in self._db.execute(query, params).fetchall()]
 
@@ -202,8 +272,9 @@ class LeagueStore:
     # -- matches -------------------------------------------------------------------
 
     def record_match(self, player_a: str, player_b: str, score_a: float, *, side_a: int, region: int, length: int,
-                     frames: int, seed: int, purpose: str = "train") -> MatchRecord:
-        """Store a match and move both online ratings (none for a player against itself), in one transaction."""
+                     frames: int, seed: int, purpose: str = "train", version: int | None = None) -> MatchRecord:
+        """Store a match and move both online ratings (none for a player against itself), in one transaction.
+        ``version``: the learner's policy version (its update count) whose weights played it."""
         if purpose not in MATCH_PURPOSES:
             raise ValueError(f"match purpose {purpose!r}, expected one of {MATCH_PURPOSES}")
         if score_a not in (0.0, 0.5, 1.0):
@@ -217,9 +288,9 @@ class LeagueStore:
             a, b = self.player(player_a), self.player(player_b)
             cur = self._db.execute(
                 "INSERT INTO matches (player_a, player_b, side_a, region, score_a, length, frames, seed, purpose, "
-                "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "created, version) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (player_a, player_b, int(side_a), int(region), float(score_a), int(length), int(frames), int(seed),
-                 purpose, time.time()))
+                 purpose, time.time(), None if version is None else int(version)))
             if player_a != player_b:
                 ra, rb = online_update(a.rating, b.rating, score_a, self.k_factor, a.anchored, b.anchored)
                 self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (ra, player_a))
@@ -236,7 +307,7 @@ class LeagueStore:
         if purpose:
             clauses.append("purpose = ?")
             params.append(purpose)
-        query = ("SELECT id, player_a, player_b, side_a, region, score_a, length, frames, seed, purpose FROM matches"
+        query = (f"SELECT {self._match_columns} FROM matches"
                  + (" WHERE " + " AND ".join(clauses) if clauses else ""))
         if last is not None:
             query = f"SELECT * FROM ({query} ORDER BY id DESC LIMIT {int(last)})"
@@ -247,8 +318,13 @@ class LeagueStore:
         ratings when each match moved them exactly once."""
         players = self.players()
         replayed = replay_online([m.as_result() for m in self.matches()],
-                                 {p.name: p.anchored_rating for p in players if p.anchored}, self.k_factor)
-        return {p.name: replayed.get(p.name, p.anchored_rating if p.anchored else DEFAULT_RATING) for p in players}
+                                 {p.name: p.anchored_rating for p in players if p.anchored}, self.k_factor,
+                                 initial={p.name: p.start_rating for p in players})
+        return {p.name: replayed.get(p.name, p.start_rating) for p in players}
+
+    def last_played(self) -> float | None:
+        """When the latest match was stored (seconds since the epoch); None before the first."""
+        return self._db.execute("SELECT MAX(created) FROM matches").fetchone()[0]
 
     # -- state ---------------------------------------------------------------------
 
@@ -275,7 +351,33 @@ class LeagueStore:
             published = Published(version=(last.version if last else 0) + 1, update=int(update),
                                   players=int(players), matches=int(matches), facts=dict(facts))
             self._set_state(PUBLISHED, asdict(published))
+            self._db.execute("INSERT OR REPLACE INTO versions (version, updates, players, matches, facts) "
+                             "VALUES (?, ?, ?, ?, ?)", (published.version, published.update, published.players,
+                                                        published.matches, json.dumps(published.facts)))
         return published
+
+    def mark(self, update: int) -> Published | None:
+        """The first version published at ``update``: what the league held when the run's checkpoint of
+        that update was written (the training loop publishes before it checkpoints); None if none was."""
+        row = self._db.execute("SELECT version, updates, players, matches, facts FROM versions WHERE updates = ? "
+                               "ORDER BY version LIMIT 1", (int(update),)).fetchone()
+        return None if row is None else Published(row[0], row[1], row[2], row[3], json.loads(row[4]))
+
+    def cut_back(self, mark: Published) -> tuple[list[MatchRecord], list[PlayerRecord]]:
+        """Back to ``mark``, in one transaction: the matches and players written after it are deleted,
+        the state it published (the curriculum's stage) is restored and the online ratings are the replay
+        of the history left. Returns (matches, players) deleted, for the caller to log and to remove the
+        deleted snapshots' files."""
+        matches = self.matches(where="id > ?", args=(mark.matches,))
+        players = [p for p in self.players() if self.player_id(p.name) > mark.players]
+        with self._transaction():
+            self._db.execute("DELETE FROM matches WHERE id > ?", (mark.matches,))
+            self._db.execute("DELETE FROM players WHERE rowid > ?", (mark.players,))
+            for key, value in mark.facts.items():
+                self._set_state(key, value)
+            for name, rating in self.replayed_ratings().items():
+                self._db.execute("UPDATE players SET rating = ? WHERE name = ?", (rating, name))
+        return matches, players
 
     def published(self) -> Published | None:
         """The latest published version; None before the first."""
@@ -284,8 +386,28 @@ class LeagueStore:
 
 
 def _player(row) -> PlayerRecord:
-    name, kind, frames, parent, path, anchored, rating, meta = row
-    return PlayerRecord(name, kind, frames, parent, path, anchored, rating, json.loads(meta))
+    name, kind, frames, parent, path, anchored, rating, meta, initial, retired = row
+    return PlayerRecord(name, kind, frames, parent, path, anchored, rating, json.loads(meta), initial, retired)
+
+
+def _open_readonly(path: Path) -> sqlite3.Connection:
+    """A read-only connection to an existing league store; StoreError, in one line naming the file, if it
+    is missing, empty or not a league database."""
+    if not path.is_file():
+        raise StoreError(f"{path}: no such league store (a league run writes RUN_DIR/league.db)")
+    if path.stat().st_size == 0:
+        raise StoreError(f"{path} is empty (0 bytes), not a league store")
+    try:
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, isolation_level=None,
+                             check_same_thread=False)
+        tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.DatabaseError as err:
+        raise StoreError(f"{path} is not a league store ({err})") from None
+    missing = sorted({"players", "matches", "state"} - tables)
+    if missing:
+        db.close()
+        raise StoreError(f"{path} is not a league store (no table {', '.join(missing)})")
+    return db
 
 
 def win_rate(matches: Iterable[MatchRecord], player: str, opponent: str | None = None,

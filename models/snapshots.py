@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -25,17 +26,30 @@ class SnapshotError(ValueError):
 
 
 def save_policy_weights(module: nn.Module, path: str | os.PathLike) -> None:
-    """Write ``module.state_dict()`` to ``path`` atomically (a partial file never replaces a good one)."""
+    """Write ``module.state_dict()`` to ``path`` atomically and durably (fsynced before it is renamed
+    into place: a partial file never replaces a good one)."""
     path = Path(path)
     state = {key: value.detach().cpu().clone() for key, value in module.state_dict().items()}
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())  # on disk before its name: a crash never leaves a truncated snapshot
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def unreadable_reason(path: str | os.PathLike) -> str | None:
+    """Why the file at ``path`` cannot be a snapshot, checked cheaply (it exists and is a whole torch zip
+    archive: a truncated write lacks the archive's directory at its end); None when it looks whole."""
+    try:
+        with zipfile.ZipFile(path):
+            return None
+    except (OSError, zipfile.BadZipFile) as err:
+        return f"{path}: unreadable ({err})"
 
 
 def read_policy_weights(path: str | os.PathLike) -> dict[str, torch.Tensor]:

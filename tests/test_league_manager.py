@@ -20,7 +20,9 @@ LEVELS = [CurriculumStage(opponent=level) for level in ("bt_easy", "bt_medium", 
 
 
 def config(**league) -> TrainConfig:
-    # 10 updates of 256 frames: a snapshot and an evaluation round every 2 updates
+    # 10 updates of 256 frames: a snapshot and an evaluation round every 2 updates; no calibration matches
+    # and no snapshot evaluation rounds unless a test asks for them
+    league = {"calibration_matches": 0, "snapshot_eval_matches": 0, **league}
     return TrainConfig(model=load_model_config("small"), league=LeagueConfig(source="league", **league),
                        collector=CollectorConfig(workers=1, lanes=4, steps_per_batch=64, total_frames=2560))
 
@@ -67,7 +69,7 @@ def test_every_match_is_recorded_mirror_included_and_tensorboard_gets_elo_mix_an
         ("learner", 1.0, 1, "train", 512), ("bt_easy", 1.0, 3, "train", 512), ("bt_easy", 0.0, 3, "train", 512),
         ("snap-2", 0.5, 5, "train", 512)]
     assert store.published().matches == recorded[-1].id and store.published().update == 2
-    assert scalars["league/elo_learner"] == store.player("learner").rating
+    assert scalars["league/elo_online_learner"] == store.player("learner").rating
     assert scalars["mix/kind_mirror"] == 0.25 and scalars["mix/kind_bt"] == 0.5 and scalars["mix/kind_snapshot"] == 0.25
     assert scalars["mix/bt_easy"] == 0.5 and scalars["mix/bt_hard"] == 0.0 and scalars["mix/snap-2"] == 0.25
     assert {k: v for k, v in scalars.items() if k.startswith("region/")} == {
@@ -75,8 +77,8 @@ def test_every_match_is_recorded_mirror_included_and_tensorboard_gets_elo_mix_an
     assert "curriculum/stage" not in scalars
     # a resumed run's manager starts from the same windows
     again = LeagueManager(cfg, tmp_path, store).scalars()
-    assert {k: v for k, v in again.items() if k != "league/elo_learner"} == {
-        k: v for k, v in scalars.items() if k != "league/elo_learner"}
+    assert {k: v for k, v in again.items() if not k.startswith("league/")} == {
+        k: v for k, v in scalars.items() if not k.startswith("league/")}
 
 
 def test_a_snapshot_is_taken_once_and_an_update_replayed_after_a_resume_keeps_it(tmp_path, networks):

@@ -13,6 +13,8 @@ algo:
   minibatch_size: 256
 league:
   eval_matches: 8         # bt_curriculum's evaluation rounds
+  snapshot_eval_matches: 4  # each snapshot against each BT level
+  calibration_matches: 8  # per pair of BT levels, before training
 logger:
   console_every: 1
   checkpoint_seconds: 15

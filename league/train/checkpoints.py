@@ -45,6 +45,8 @@ def list_checkpoints(directory: Path) -> list[Path]:
 def save_checkpoint(directory: Path, state: dict[str, Any], updates: int, keep: int) -> Path:
     """Write ``state`` as the checkpoint of ``updates`` atomically; delete all but the newest ``keep``."""
     directory.mkdir(parents=True, exist_ok=True)
+    for leftover in directory.glob("update-*.pt.*.tmp"):  # a write killed half-way (the run is the only writer)
+        leftover.unlink(missing_ok=True)
     path = checkpoint_path(directory, updates)
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=path.name + ".", suffix=".tmp")
     try:
@@ -74,6 +76,13 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     if state["format"] != FORMAT:
         raise CheckpointError(f"checkpoint {path} has format {state['format']!r}; this code reads {FORMAT}")
     return state
+
+
+def latest_update(directory: Path) -> int:
+    """The update count of the checkpoint :func:`load_latest` restores (0: none): where a resumed run
+    restarts, which the league needs before training starts."""
+    restored = load_latest(directory)
+    return 0 if restored is None else int(restored[0]["counters"]["updates"])
 
 
 def load_latest(directory: Path) -> tuple[dict[str, Any], Path] | None:

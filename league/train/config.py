@@ -141,6 +141,12 @@ class LeagueConfig:
     eval_every: int = 50  # updates between evaluation rounds of the current stage ...
     min_evaluations: int = 4  # ... fewer when the run is short: at least this many rounds per run
     eval_matches: int = 32  # matches per evaluation round (recorded with purpose eval)
+    # ratings (source league): every new snapshot plays this many matches against each BT level (0: none)
+    snapshot_eval_matches: int = 16
+    # matches per pair of BT levels played once per run before training, in its arena: the levels' ratings
+    # around the one anchored level (league.elo.ANCHOR); 0: the fixed anchors of league.elo.BT_ANCHORS
+    calibration_matches: int = 32
+    pfsp_decay: float = 0.99  # PFSP's win rates: each older match against an opponent weighs this much less
 
 
 @dataclass
@@ -332,6 +338,10 @@ def check(config: TrainConfig) -> None:
     _need(g.eval_every >= 1, "league.eval_every", g.eval_every, ">= 1")
     _need(g.min_evaluations >= 0, "league.min_evaluations", g.min_evaluations, ">= 0")
     _need(g.eval_matches >= 1, "league.eval_matches", g.eval_matches, ">= 1")
+    _need(g.snapshot_eval_matches >= 0, "league.snapshot_eval_matches", g.snapshot_eval_matches, ">= 0 (0: none)")
+    _need(g.calibration_matches >= 0, "league.calibration_matches", g.calibration_matches,
+          ">= 0 (0: the fixed BT anchors)")
+    _need(0 < g.pfsp_decay <= 1, "league.pfsp_decay", g.pfsp_decay, "in (0, 1] (1: lifetime win rates)")
     try:
         OpponentMix(g.latest_self, g.snapshots, g.bt, g.pfsp_weighting)
     except ValueError as err:

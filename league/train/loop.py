@@ -104,6 +104,25 @@ def policy_lag(data, pushed: int) -> float:
     return 0.0 if version is None else float(pushed - version.double().mean())
 
 
+SESSION_SEED = 1_000_003  # apart from 7919 * updates for any run shorter than 126 updates per session
+
+
+def collection_seed(seed: int, updates: int, session: int) -> int:
+    """The collector's seed of a session of the run that starts at ``updates`` (session 0: a fresh run)."""
+    return seed + 7919 * updates + SESSION_SEED * session
+
+
+def next_session(run_dir: Path) -> int:
+    """How many sessions of the run started before this one (``RUN_DIR/sessions``, a line each), and
+    count this one."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / "sessions"
+    earlier = len(path.read_text().splitlines()) if path.is_file() else 0
+    with open(path, "a") as f:
+        f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')}\n")
+    return earlier
+
+
 def _shutdown(collector) -> None:
     """Stop the collector's workers; ones already gone (a Ctrl-C reaches them too) are no error."""
     try:
@@ -144,8 +163,11 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
     training_log = TrainingLog(run_dir, total, config.logger.tensorboard, config.logger.progress_bar,
                                config.logger.console_every, purge_step=counters.frames + 1 if restored else None,
                                start_frames=counters.frames)
-    # Matches after a resume differ from those of an uninterrupted run: the workers are seeded anew.
-    collector = make_collector(config, run.actor, seed=config.seed + 7919 * counters.updates)
+    # The workers are seeded by the update they start at and by the session (every start of the run
+    # counts one), so two resumes from one checkpoint never replay the same match seeds.
+    start_updates = counters.updates
+    collector = make_collector(config, run.actor, seed=collection_seed(config.seed, start_updates,
+                                                                       next_session(run_dir)))
     collect_threads = 1 if config.collector.workers == 0 else learner_threads
     synchronous = config.algo.mode == "sync"
     pushed = 0  # weight updates sent to this collector's workers (their "policy_version" counts the same)
@@ -174,7 +196,8 @@ def train(config: TrainConfig, run_dir: Path, resume: bool = False,
                 pushed += 1
             learned = time.perf_counter()
             frames = data.numel()
-            matches = finished_matches(data)
+            # acted by the weights of update start_updates + the tag (workers), or by the current ones
+            matches = finished_matches(data, version=counters.updates, version_offset=start_updates)
             counters.frames += frames
             counters.updates += 1
             counters.samples += stats.samples

@@ -47,14 +47,20 @@ class MatchRecord:
     shots: int
     hits: int
     navmesh_steps: int  # steps whose path_type asked for a navmesh path
+    policy_version: int | None = None  # the learner's update count whose weights acted the match's last step
 
 
-def finished_matches(data: TensorDictBase) -> list[MatchRecord]:
-    """Every match that ended in this batch ``[lanes, time]``."""
+def finished_matches(data: TensorDictBase, version: int | None = None, version_offset: int = 0) -> list[MatchRecord]:
+    """Every match that ended in this batch ``[lanes, time]``, with the policy version that played it:
+    ``version_offset`` plus the collector's ``"policy_version"`` tag of its last frame (the updates its
+    worker had received), or ``version`` where the batch has no tag (collection in the learner process)."""
     nxt = data.get("next")
     ended = nxt.get("done").squeeze(-1)
     if not ended.any():
         return []
+    tags = data.get("policy_version", None)
+    versions = ([version] * int(ended.sum()) if tags is None
+                else (version_offset + tags.reshape(ended.shape)[ended]).tolist())
     final = nxt[ended]
     seat = final.get("player")[:, LEARNER]
     facts = {name: final.get(name).squeeze(-1).tolist()
@@ -68,7 +74,8 @@ def finished_matches(data: TensorDictBase) -> list[MatchRecord]:
                         steps=facts["match_steps"][i], outcome=facts["outcome"][i],
                         episode_return=columns["episode_return"][i], reward_terms=tuple(terms[i]),
                         shots=int(columns["episode_shots"][i]), hits=int(columns["episode_hits"][i]),
-                        navmesh_steps=int(columns["episode_navmesh"][i]))
+                        navmesh_steps=int(columns["episode_navmesh"][i]),
+                        policy_version=None if versions[i] is None else int(versions[i]))
             for i in range(len(terms))]
 
 

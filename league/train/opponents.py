@@ -26,7 +26,9 @@ network act in one batch through :func:`act_all`.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +45,10 @@ from league.store import LeagueStore, PlayerRecord, Published
 from league.players import BTPlayer, Player, RandomPlayer
 from models.config import ModelConfig
 from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
-from models.snapshots import load_policy_weights
+from models.snapshots import SnapshotError, load_policy_weights, unreadable_reason
+
+log = logging.getLogger(__name__)
+FROZEN_CACHE = 8  # snapshot networks a worker keeps loaded (least recently drawn ones are dropped)
 
 # Every kind of opponent; a match's kind is logged as its index here.
 OPPONENT_KINDS = ("mirror", "random", "bt", "snapshot")
@@ -86,7 +91,12 @@ class FrozenPolicy:
         self.policy.networks.requires_grad_(False)
         self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
         self._stamp: tuple[int, int] | None = None
+        self.rng_state = torch.Generator().manual_seed(0).get_state()  # its own stream: the worker's is untouched
         self.refresh()
+
+    def seed(self, seed: int) -> None:
+        """Restart the stream the policy samples its actions from."""
+        self.rng_state = torch.Generator().manual_seed(int(seed)).get_state()
 
     def refresh(self) -> None:
         stat = self.path.stat()
@@ -105,8 +115,10 @@ class FrozenPolicy:
         td.set(keys.is_init, torch.zeros(n, 1, dtype=torch.bool))
         td.set(keys.hidden, hidden)
         td.set(keys.cell, cell)
-        with set_exploration_type(self.exploration):
+        with torch.random.fork_rng(devices=[]), set_exploration_type(self.exploration):
+            torch.set_rng_state(self.rng_state)
             self.policy.actor(td)
+            self.rng_state = torch.get_rng_state()
         return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
 
 
@@ -122,7 +134,7 @@ class PolicyPlayer:
 
     def reset(self, seed: int | None) -> None:
         if seed is not None:
-            torch.manual_seed(seed)
+            self.frozen.seed(seed)
         self.hidden.zero_()
         self.cell.zero_()
 
@@ -266,7 +278,12 @@ class LeagueSource:
     and the seed, not of the order in which lanes finish their matches.
     ``opponent_id`` is the opponent's player id in the store (the learner's
     own in mirror matches). Snapshot networks are loaded once per file
-    (snapshots are never altered).
+    (snapshots are never altered), at most ``FROZEN_CACHE`` at a time; a
+    snapshot's path is relative to the run directory. A snapshot that is
+    retired in the store, or whose file fails to load here (a warning), is
+    left out of the pool. PFSP's win rates are decayed: every older match
+    against an opponent weighs ``league.pfsp_decay`` less (AlphaStar's
+    payoff), with one virtual draw, so they follow the learner as it is now.
     """
 
     def __init__(self, league, model: ModelConfig, decision_hz: float):
@@ -276,6 +293,7 @@ class LeagueSource:
         self.mix = OpponentMix(league.latest_self, league.snapshots, league.bt, league.pfsp_weighting)
         self.region_mode = league.region_mode
         self.regions = None if league.regions is None else [int(r) for r in league.regions]
+        self.decay = league.pfsp_decay
         self.stages = list(league.curriculum)
         self.stage: int | None = None  # the published current stage (a curriculum's)
         self.model, self.decision_hz = model, decision_hz
@@ -288,7 +306,9 @@ class LeagueSource:
         self._vs: dict[str, list[float]] = {}  # opponent -> [score, games] of the learner
         self._by_region = np.zeros((NUM_REGIONS, 2))  # region -> [score, games] of the learner
         self._started: dict[int, int] = {}  # lane -> matches started in it
-        self._frozen: dict[str, FrozenPolicy] = {}
+        self._frozen: collections.OrderedDict[str, FrozenPolicy] = collections.OrderedDict()
+        self._unloadable: set[str] = set()  # snapshots whose file failed to load in this worker
+        self._checked: set[str] = set()  # snapshots whose file was checked
         # BT levels by player name; a stage with knob overrides has a player (and a level) of its own
         self._levels: dict = {stage_player(s)[0]: stage_level(s) for s in self.stages if s.opponent != RANDOM_OPPONENT}
 
@@ -301,25 +321,37 @@ class LeagueSource:
             return
         for m in self._store.matches(purpose="train", where="id > ? AND id <= ? AND player_a = ? AND player_b != ?",
                                      args=(self._last_match, published.matches, LEARNER_NAME, LEARNER_NAME)):
-            tally = self._vs.setdefault(m.player_b, [0.0, 0])
-            tally[0] += m.score_a
-            tally[1] += 1
-            self._by_region[m.region] += (m.score_a, 1)
+            tally = self._vs.setdefault(m.player_b, [0.0, 0.0])
+            tally[0] = self.decay * tally[0] + m.score_a
+            tally[1] = self.decay * tally[1] + 1.0
+            self._by_region[m.region] = self.decay * self._by_region[m.region] + (m.score_a, 1.0)
         self._last_match = max(self._last_match, published.matches)
-        players = self._store.players(through=published.players)
+        self.version = published
+        self._view(self._store.players(through=published.players))
+
+    def _view(self, players: list[PlayerRecord]) -> None:
+        """The view of the published players: snapshots in the pool, the BT levels to play, the win rates."""
         self._records = {p.name: p for p in players}
         self._ids = {p.name: self._store.player_id(p.name) for p in players}
         if self.stages:
-            self.stage = int(published.facts[STAGE_KEY])
+            self.stage = int(self.version.facts[STAGE_KEY])
             bts = (stage_player(self.stages[self.stage])[0],)
         else:
             bts = tuple(p.name for p in players if p.kind == "bt")
         # score rates with one virtual draw, so an unplayed opponent or region counts as even
+        for p in players:  # a snapshot's file is checked once, when the worker first sees it
+            if p.kind == "snapshot" and p.name not in self._checked:
+                self._checked.add(p.name)
+                reason = unreadable_reason(self._store.file(p.path)) if p.path else "no file"
+                if reason is not None:
+                    log.warning("snapshot %s left out of this worker's pool: %s", p.name, reason)
+                    self._unloadable.add(p.name)
+        pool = tuple(p.name for p in players
+                     if p.kind == "snapshot" and not p.retired and p.name not in self._unloadable)
         self.view = LeagueView(
-            snapshots=tuple(p.name for p in players if p.kind == "snapshot"), bt_levels=bts,
+            snapshots=pool, bt_levels=bts,
             win_rate={name: (s + 0.5) / (n + 1) for name, (s, n) in self._vs.items()},
             region_win_rate=tuple((self._by_region[:, 0] + 0.5) / (self._by_region[:, 1] + 1)))
-        self.version = published
 
     def match_rng(self, lane: int, rng: np.random.Generator) -> np.random.Generator:
         """The generator of the next match in ``lane``: from the seed of the env's ``rng`` (its
@@ -343,10 +375,25 @@ class LeagueSource:
         elif record.kind == "random":
             player, kind = RandomPlayer(), RANDOM
         else:
-            if record.path not in self._frozen:
-                self._frozen[record.path] = FrozenPolicy(self.model, record.path)
-            player, kind = PolicyPlayer(self._frozen[record.path]), SNAPSHOT
+            try:
+                frozen = self._frozen_policy(record)
+            except (SnapshotError, OSError) as err:  # e.g. a truncated file: the run goes on without it
+                log.warning("snapshot %s left out of this worker's pool: %s", name, err)
+                self._unloadable.add(name)
+                self._view(list(self._records.values()))
+                return self(lane, rng)
+            player, kind = PolicyPlayer(frozen), SNAPSHOT
         return Matchup(kind, self._ids[name], player, region, options)
+
+    def _frozen_policy(self, record: PlayerRecord) -> FrozenPolicy:
+        """The snapshot's network, loaded once and kept among the FROZEN_CACHE most recently drawn."""
+        if record.name in self._frozen:
+            self._frozen.move_to_end(record.name)
+        else:
+            self._frozen[record.name] = FrozenPolicy(self.model, self._store.file(record.path))
+            while len(self._frozen) > FROZEN_CACHE:
+                self._frozen.popitem(last=False)
+        return self._frozen[record.name]
 
 
 # league.source -> the class that chooses opponents.
