@@ -170,7 +170,6 @@ def board(players: list[PlayerRecord], matches: list[MatchRecord], bootstrap: in
             cell = payoff.setdefault((a, b), [0.0, 0])
             cell[0] += s
             cell[1] += 1
-    learner_frames = max((m.frames for m in games if "learner" in (m.player_a, m.player_b)), default=frames)
     rows = []
     for p in players:
         w = d = l = 0
@@ -190,7 +189,9 @@ def board(players: list[PlayerRecord], matches: list[MatchRecord], bootstrap: in
         if math.isfinite(rating):  # a percentile interval of a skewed fit may leave the point out: widen it
             low, high = min(low, rating), max(high, rating)
         vs = {b: ((c[0] + 0.5 * c[1]) / sum(c) if sum(c) else None) for b, c in wdl.items()}
-        row_frames = learner_frames if p.kind == "learner" else p.frames
+        # the learner, the newest version, at the frames it has reached
+        row_frames = max([m.frames for m in games if p.name in (m.player_a, m.player_b)] + [frames]) \
+            if p.kind == "learner" else p.frames
         rows.append(Row(p, rating, low, high, w, d, l, vs, {b: tuple(c) for b, c in wdl.items()},
                         float(np.mean(opponents)) if opponents else math.nan, row_frames,
                         rated=(w + d + l) >= min_games and math.isfinite(rating)))
@@ -272,18 +273,21 @@ def payoff_players(b: Board) -> list[str]:
     return [r.player.name for r in b.rows if r.games]
 
 
-def plot_ratings(rows: list[Row], path: Path) -> None:
+def plot_ratings(rows: list[Row], path: Path) -> dict[str, list[str]]:
     """Each snapshot's rating against frames trained with its 95% interval (a lower bound above every
     BT level), the learner as its own marker at its frames, the BT levels as labelled bands (rating and
-    interval); players without games are not drawn, unrated ones hollow."""
+    interval); players without games are not drawn, unrated ones hollow. Returns the names drawn as
+    ``snapshots``, ``learner`` and ``bands``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     drawn = [r for r in rows if r.games and math.isfinite(r.rating)]
+    shown: dict[str, list[str]] = {"snapshots": [], "learner": [], "bands": []}
     for r in drawn:
-        if r.player.kind == "bt" or r.player.kind == "random":
+        if r.player.kind not in ("snapshot", "learner"):
+            shown["bands"].append(r.player.name)
             ax.axhspan(r.low, r.high, color="grey", alpha=0.15, linewidth=0)
             ax.axhline(r.rating, linestyle="--", linewidth=1, color="grey")
             ax.annotate(r.player.name, (0.0, r.rating), xycoords=("axes fraction", "data"), textcoords="offset points",
@@ -300,8 +304,10 @@ def plot_ratings(rows: list[Row], path: Path) -> None:
             ax.plot(xi, yi, marker="^" if r.lower_bound else "o", color="C0",
                     markerfacecolor="C0" if r.rated else "white", linestyle="none")
         ax.plot([], [], marker="o", color="C0", linestyle="-", label="snapshots (^: lower bound)")
+        shown["snapshots"] = [r.player.name for r in snaps]
     for r in drawn:
         if r.player.kind == "learner":
+            shown["learner"].append(r.player.name)
             ax.errorbar([r.frames], [r.rating], yerr=[[max(0.0, r.rating - r.low)],
                                                       [0.0 if r.lower_bound else max(0.0, r.high - r.rating)]],
                         marker="*", markersize=12, color="C3", capsize=3, linestyle="none",
@@ -314,6 +320,7 @@ def plot_ratings(rows: list[Row], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return shown
 
 
 def plot_payoff(b: Board, path: Path) -> None:
@@ -384,12 +391,14 @@ def main(argv: list[str] | None = None) -> None:
 
     table = Table(title=f"Elo leaderboard: {run_dir}", caption=header(b))
     for col in columns(b):
-        left = col in ("player", "kind")
-        table.add_column(col, justify="left" if left else "right", no_wrap=True,
-                         min_width=max([len(r.player.name) for r in b.rows] + [6]) if col == "player" else None)
-    for r in b.rows:
-        table.add_row(*cells(r))
+        table.add_column(col, justify="left" if col in ("player", "kind") else "right", no_wrap=True)
+    body = [cells(r) for r in b.rows]
+    for row in body:
+        table.add_row(*row)
+    # as wide as the table needs, whatever the terminal: no name or number is ever cut
+    widths = [max(len(c) for c in column) for column in zip(columns(b), *body)]
     console = Console()
+    console.width = max(console.width, sum(widths) + 3 * len(widths) + 1)
     console.print(table)
     for older, newer, los in b.superiority():
         console.print(f"superiority {newer} over {older}: {_percent(los)}")

@@ -56,9 +56,19 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
         published = store.published()
     snapshots = [p for p in players.values() if p.kind == "snapshot"]
     assert len(snapshots) >= 2
-    assert all(Path(p.path).is_file() and p.parent == "learner" and p.frames > 0 for p in snapshots)
-    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == BT_ANCHORS
-    assert all(m.player_a == "learner" for m in matches)
+    assert all(not Path(p.path).is_absolute() and (run_dir / p.path).is_file() and p.parent == "learner"
+               and p.frames > 0 for p in snapshots)
+    # one anchored level; the others rated from the calibration matches played before training
+    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == {
+        "bt_easy": None, "bt_medium": 1000.0, "bt_hard": None}
+    with LeagueStore(run_dir / "league.db") as store:
+        calibration = store.matches(purpose="calibration")
+        snapshot_rounds = [m for m in store.matches(purpose="eval") if m.player_a.startswith("snap-")]
+    assert len(calibration) == 3 * 8 and {m.frames for m in calibration} == {0}
+    assert {(m.player_a, m.player_b) for m in snapshot_rounds} == {
+        (p.name, bt) for p in snapshots for bt in BT_ANCHORS}  # every snapshot played every level
+    assert all(m.player_a == "learner" and m.version is not None for m in matches)
+    assert [m.version for m in matches] == sorted(m.version for m in matches)
     against = {players[m.player_b].kind for m in matches}
     assert against == {"learner", "snapshot", "bt"}  # the learner: mirror matches, recorded and unrated
     assert len({m.region for m in matches}) > 1
@@ -66,11 +76,13 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
     rows = {r.player.name: r for r in report(run_dir, bootstrap=20)}
     assert set(rows) == set(players)
     assert all(rows[name].games > 0 for name in {m.player_b for m in matches if m.rated})
-    assert rows["learner"].games == sum(m.rated for m in matches)
-    assert (run_dir / "leaderboard.md").is_file() and (run_dir / "elo.png").is_file()
+    assert all(rows[p.name].games > 0 for p in snapshots)
+    assert rows["learner"].frames == matches[-1].frames  # the newest version, at its own frames
+    assert all((run_dir / f).is_file() for f in ("leaderboard.md", "elo.png", "payoff.png"))
     logged = scalars(run_dir)
-    assert [step for step, _ in logged["league/elo_learner"]] == [256 * u for u in range(1, 11)]
-    assert logged["league/elo_learner"][-1][1] == pytest.approx(players["learner"].rating)
+    assert [step for step, _ in logged["league/elo_online_learner"]] == [256 * u for u in range(1, 11)]
+    assert logged["league/elo_online_learner"][-1][1] == pytest.approx(players["learner"].rating)
+    assert [step for step, _ in logged["league/elo_fit_snapshot"]] == sorted(p.frames for p in snapshots)
     assert {"mix/kind_mirror", "mix/kind_snapshot", "mix/kind_bt", "mix/bt_easy"} <= set(logged)
     assert any(tag.startswith("mix/snap-") for tag in logged)
     assert any(tag.startswith("region/win_rate_") for tag in logged)
@@ -82,7 +94,7 @@ def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_pas
     finish(league_run("+experiment=bt_curriculum", *SMOKE, "league.curriculum_threshold=0.0",
                       "league.eval_matches=4", f"hydra.run.dir={run_dir}"))
     with LeagueStore(run_dir / "league.db") as store:
-        evals = store.matches(purpose="eval")
+        evals = store.matches(purpose="eval", where="player_a = 'learner'")  # the curriculum's rounds
         train = store.matches(purpose="train")
         assert store.get_state("curriculum_stage") == 2
     rounds = [evals[i:i + 4] for i in range(0, len(evals), 4)]
