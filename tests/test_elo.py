@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from league.elo import (
-    MatchResult, bootstrap_intervals, expected_score, fit_ratings, online_update, replay_online,
+    MatchResult, bootstrap_intervals, bootstrap_ratings, expected_score, fit_ratings, online_update, replay_online,
+    superiority,
 )
 
 
@@ -93,3 +94,59 @@ def test_replay_online_chains_the_online_updates_from_the_start_ratings():
     a, b = online_update(a, b, 0.5, 16.0, False, True)
     ratings = replay_online([MatchResult("a", "bt", 1.0), MatchResult("a", "bt", 0.5)], anchors={"bt": 800.0})
     assert ratings == {"a": a, "bt": 800.0}
+
+
+def test_the_prior_does_not_pull_a_strong_player_down():
+    # the learner and 9 snapshots, all 300 above bt_hard, 10 matches each against bt_hard and earlier
+    # versions: the old prior (a virtual draw against 1000 per player) put them about 83 low
+    anchors = {"bt_easy": 800.0, "bt_medium": 1000.0, "bt_hard": 1200.0}
+    versions = [f"snap-{k}" for k in range(1, 10)] + ["learner"]
+    errors, covered, trials = [], 0, 0
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        results = []
+        for k, version in enumerate(versions):
+            for i in range(10):
+                opponent = "bt_hard" if i % 2 == 0 or k == 0 else versions[rng.integers(k)]
+                p = expected_score(1500.0, anchors.get(opponent, 1500.0))
+                results.append(MatchResult(version, opponent, float(rng.random() < p)))
+        fit = fit_ratings(results, anchors)
+        errors.append(np.mean([fit[v] - 1500.0 for v in versions]))
+        if seed < 10:
+            intervals = bootstrap_intervals(results, anchors, samples=100, seed=seed)
+            for v in versions:
+                lo, hi = intervals[v]
+                trials += 1
+                covered += min(lo, fit[v]) <= 1500.0 <= max(hi, fit[v])
+    assert abs(np.median(errors)) < 35
+    assert covered / trials >= 0.9
+
+
+def test_the_bt_levels_are_rated_around_one_anchor_from_their_own_matches():
+    true = {"bt_easy": 956.0, "bt_medium": 1000.0, "bt_hard": 1089.0}  # gaps of one arena, not 200 apart
+    covered = trials = 0
+    for seed in range(10):
+        results = simulate(true, 32, np.random.default_rng(seed))
+        fit = fit_ratings(results, {"bt_medium": 1000.0})
+        assert fit["bt_medium"] == 1000.0
+        intervals = bootstrap_intervals(results, {"bt_medium": 1000.0}, samples=100, seed=seed)
+        for name in ("bt_easy", "bt_hard"):
+            lo, hi = intervals[name]
+            trials += 1
+            covered += min(lo, fit[name]) <= true[name] <= max(hi, fit[name])
+    assert covered / trials >= 0.9
+
+
+def test_a_player_without_a_rated_match_has_no_rating_and_a_group_without_anchor_is_centred():
+    fit = fit_ratings([MatchResult("a", "b", 1.0), MatchResult("a", "b", 0.0), MatchResult("x", "x", 1.0)],
+                      {"bt": 900.0}, players=["idle", "x"])
+    assert np.isnan(fit["idle"]) and np.isnan(fit["x"]) and fit["bt"] == 900.0
+    assert fit["a"] + fit["b"] == pytest.approx(2000.0)
+
+
+def test_superiority_is_the_share_of_joint_resamples_in_which_one_is_above():
+    rng = np.random.default_rng(1)
+    results = simulate({"old": 1000.0, "new": 1150.0, "bt": 1000.0}, 40, rng)
+    samples = bootstrap_ratings(results, {"bt": 1000.0}, samples=100, seed=0)
+    assert superiority(samples["new"], samples["old"]) > 0.95
+    assert superiority(samples["old"], samples["new"]) == pytest.approx(1 - superiority(samples["new"], samples["old"]))
