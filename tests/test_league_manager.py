@@ -175,3 +175,146 @@ def test_a_bad_curriculum_setting_is_a_config_error_naming_its_key(league, key):
     cfg = TrainConfig(league=LeagueConfig(**league))
     with pytest.raises(ConfigError, match=rf"^{key}="):
         check(cfg)
+
+
+def test_a_new_snapshot_starts_at_the_learners_online_rating_so_the_learner_stays_near_its_strength(tmp_path,
+                                                                                                      networks):
+    # a learner of constant true strength 1400; every 100 matches a snapshot (as strong), half the matches
+    # against the snapshots and half against the anchored levels: starting the snapshots at 1000 held the
+    # learner near 1200 after 4,000 matches
+    import numpy as np
+
+    from league.elo import BT_ANCHORS, expected_score
+
+    cfg = config(snapshot_every=1, min_snapshots=0)
+    store = open_league(cfg, tmp_path)
+    manager = LeagueManager(cfg, tmp_path, store)
+    rng = np.random.default_rng(0)
+    ids = {name: store.player_id(name) for name in BT_ANCHORS}
+    snapshots: list[str] = []
+    for update in range(1, 41):
+        batch = []
+        for _ in range(100):
+            if snapshots and rng.random() < 0.5:
+                name = snapshots[rng.integers(len(snapshots))]
+                p, kind = 0.5, SNAPSHOT
+            else:
+                name = list(BT_ANCHORS)[rng.integers(3)]
+                p, kind = expected_score(1400.0, BT_ANCHORS[name]), BT
+            u = rng.random()
+            batch.append(match(kind, ids[name], 1 if u < p else -1))
+        manager.on_matches(batch)
+        manager.on_update(networks, counters(update))
+        snapshots.append(f"snap-{update}")
+        ids[snapshots[-1]] = store.player_id(snapshots[-1])
+        assert store.player(snapshots[-1]).start_rating == store.player("learner").rating
+    assert abs(store.player("learner").rating - 1400.0) < 80
+    assert store.replayed_ratings() == {p.name: p.rating for p in store.players()}
+
+
+def test_every_new_snapshot_plays_an_evaluation_round_against_each_bt_level_as_itself(tmp_path, networks):
+    cfg = config(snapshot_eval_matches=4)
+    store = open_league(cfg, tmp_path)
+    evaluator = FakeEvaluator([1.0, 0.5, 0.0] * 2)
+    manager = LeagueManager(cfg, tmp_path, store, evaluator)
+    manager.on_update(networks, counters(2))
+    scalars = manager.on_matches([])
+    manager.on_update(networks, counters(4))
+    assert evaluator.asked == ["bt_easy", "bt_medium", "bt_hard"] * 2
+    rounds = store.matches(purpose="eval")
+    assert [(m.player_a, m.player_b) for m in rounds[::4]] == [
+        (s, b) for s in ("snap-2", "snap-4") for b in ("bt_easy", "bt_medium", "bt_hard")]
+    assert all(m.version is None and m.frames in (512, 1024) for m in rounds)  # the snapshot's own games
+    assert [m.score_a for m in rounds[:12]] == [1.0] * 4 + [1.0, 1.0, 0.0, 0.0] + [0.0] * 4
+    assert "league/elo_fit_snapshot" in scalars and "league/elo_online_learner" in scalars
+
+
+def test_the_bt_levels_are_calibrated_once_by_matches_between_them_around_one_anchor(tmp_path):
+    from envs.config import make_config
+
+    cfg = config(calibration_matches=2)
+    cfg.env = make_config({"map_size": [200.0, 160.0], "max_steps": 30})
+    store = open_league(cfg, tmp_path)
+    levels = {p.name: p for p in store.players(kind="bt")}
+    assert {n: p.anchored_rating for n, p in levels.items()} == {"bt_easy": None, "bt_medium": 1000.0,
+                                                                 "bt_hard": None}
+    assert levels["bt_easy"].start_rating == 800.0 and levels["bt_hard"].start_rating == 1200.0
+    played = store.matches(purpose="calibration")
+    assert sorted({(m.player_a, m.player_b) for m in played}) == [
+        ("bt_easy", "bt_hard"), ("bt_easy", "bt_medium"), ("bt_medium", "bt_hard")]
+    assert len(played) == 6 and store.published().matches == played[-1].id
+    store.close()
+    with open_league(cfg, tmp_path, resume_at=0) as again:  # a resume plays them no more
+        assert again.matches(purpose="calibration") == played
+
+
+def _run_updates(manager, store, networks, first, last):
+    """Updates first..last of a league run: a snapshot every 2, four training matches each."""
+    for update in range(first, last + 1):
+        manager.on_update(networks, counters(update))
+        ids = {p.name: store.player_id(p.name) for p in store.players()}
+        batch = [match(BT, ids["bt_easy"], 1), match(MIRROR, ids["learner"], 0)]
+        batch += [match(SNAPSHOT, ids[p.name], -1) for p in store.players(kind="snapshot")[-2:]]
+        manager.on_matches(batch)
+
+
+def test_a_resume_cuts_the_store_back_to_its_checkpoint_leaving_no_lost_branch(tmp_path, networks):
+    cfg = config(curriculum=LEVELS, bt=1.0, eval_every=3, eval_matches=2)
+    store = open_league(cfg, tmp_path)
+    manager = LeagueManager(cfg, tmp_path, store, FakeEvaluator([1.0] * 10))
+    _run_updates(manager, store, networks, 1, 4)  # the checkpoint of update 4 is written here
+    kept = (store.players(), store.matches(), store.get_state("curriculum_stage"))
+    _run_updates(manager, store, networks, 5, 7)  # snap-6, an evaluation round at update 6, then a kill
+    assert store.player("snap-6") is not None and store.get_state("curriculum_stage") == 2
+    store.close()
+    store = open_league(cfg, tmp_path, resume_at=4)
+    assert (store.players(), store.matches(), store.get_state("curriculum_stage")) == kept
+    assert not (tmp_path / "snapshots" / "snap-6.pt").exists()
+    assert store.published().facts == {"curriculum_stage": kept[2]}
+    assert {p.name: p.rating for p in store.players()} == store.replayed_ratings()
+    # the branch replayed from the checkpoint takes snap-6 anew, from its own weights
+    manager = LeagueManager(cfg, tmp_path, store, FakeEvaluator([0.0] * 10))
+    _run_updates(manager, store, networks, 5, 6)
+    assert [p.name for p in store.players(kind="snapshot")] == ["snap-2", "snap-4", "snap-6"]
+    assert len({m.seed for m in store.matches(purpose="eval")}) == len(store.matches(purpose="eval"))
+
+
+def test_a_resume_before_any_checkpoint_keeps_only_the_league_as_first_published(tmp_path, networks):
+    cfg = config()
+    store = open_league(cfg, tmp_path)
+    first = store.players()
+    _run_updates(LeagueManager(cfg, tmp_path, store), store, networks, 1, 3)
+    store.close()
+    with open_league(cfg, tmp_path, resume_at=0) as store:
+        assert store.players() == first and store.matches() == []
+
+
+def test_a_snapshot_whose_file_is_truncated_is_retired_from_the_pool_with_a_warning(tmp_path, networks, caplog):
+    cfg = config()
+    store = open_league(cfg, tmp_path)
+    manager = LeagueManager(cfg, tmp_path, store)
+    manager.on_update(networks, counters(2))
+    manager.on_update(networks, counters(4))
+    manager.on_matches([])
+    store.close()
+    path = tmp_path / "snapshots" / "snap-2.pt"
+    path.write_bytes(path.read_bytes()[:1000])
+    with open_league(cfg, tmp_path, resume_at=4) as store:
+        assert "snap-2.pt: unreadable" in store.player("snap-2").retired
+        assert store.player("snap-4").retired is None
+    assert any("snapshot snap-2 retired from the pool" in r.message for r in caplog.records)
+
+
+def test_snapshot_paths_are_relative_to_the_run_so_a_moved_run_reads_its_own_files(tmp_path, networks):
+    import shutil
+
+    cfg = config()
+    store = open_league(cfg, tmp_path / "run")
+    LeagueManager(cfg, tmp_path / "run", store).on_update(networks, counters(2))
+    store.close()
+    shutil.move(tmp_path / "run", tmp_path / "moved")
+    with open_league(cfg, tmp_path / "moved", resume_at=2) as store:
+        record = store.player("snap-2")
+        assert record.path == "snapshots/snap-2.pt" and record.retired is None
+        assert store.file(record.path) == tmp_path / "moved" / "snapshots" / "snap-2.pt"
+        assert cfg.league.store == str((tmp_path / "moved" / "league.db").resolve())
