@@ -21,6 +21,21 @@ PFSP_WEIGHTINGS = {
     "uniform": lambda p: np.ones_like(p),
 }
 NUM_REGIONS = 8
+# Virtual draws behind every PFSP win rate (and a region's): one match moves a rate from 0.5 to 0.6 or
+# 0.4 at most, so a single early result does not decide how often an opponent is played.
+PRIOR_GAMES = 4.0
+
+
+def decayed_tally(tally: tuple[float, float], score: float, decay: float) -> tuple[float, float]:
+    """(score, games) of the learner against an opponent after one more match, every earlier match
+    weighing ``decay`` times less (AlphaStar's payoff: the rate follows the learner as it is now;
+    decay 1 keeps lifetime tallies)."""
+    return decay * tally[0] + score, decay * tally[1] + 1.0
+
+
+def tally_win_rate(tally: tuple[float, float], prior_games: float = PRIOR_GAMES) -> float:
+    """The score rate of a tally with ``prior_games`` virtual draws: 0.5 for an unplayed opponent."""
+    return (tally[0] + 0.5 * prior_games) / (tally[1] + prior_games)
 
 
 @dataclass(frozen=True)

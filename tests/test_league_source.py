@@ -91,3 +91,52 @@ def test_a_curriculum_plays_only_the_published_stage(tmp_path, weights):
     assert matchup(worker(0, rng))[:2] == (BT, medium)
     store.publish(2, curriculum_stage=2)
     assert matchup(worker(0, rng))[:2] == (BT, store.player_id("bt_hard"))
+
+
+def test_a_truncated_or_retired_snapshot_is_left_out_of_the_pool_and_the_worker_goes_on(tmp_path, weights, caplog):
+    store = league(tmp_path / "league.db", weights)
+    broken = tmp_path / "snapshots" / "snap-2.pt"
+    broken.parent.mkdir()
+    broken.write_bytes(open(weights, "rb").read()[:500])
+    store.add_player("snap-2", "snapshot", frames=200, parent="learner", path="snapshots/snap-2.pt")
+    store.add_player("snap-3", "snapshot", frames=300, parent="learner", path=weights)
+    store.retire("snap-3", "a test")
+    store.publish(2)
+    worker = source(store, latest_self=0.0, snapshots=1.0, bt=0.0)
+    rng = np.random.default_rng(0)
+    drawn = {matchup(worker(lane, rng))[1] for lane in range(12)}
+    assert drawn == {store.player_id("snap-1")} and worker.view.snapshots == ("snap-1",)
+    assert any("snap-2 left out of this worker's pool" in r.message for r in caplog.records)
+
+
+def test_a_worker_keeps_a_bounded_number_of_snapshot_networks(tmp_path, weights):
+    from league.train.opponents import FROZEN_CACHE
+
+    store = league(tmp_path / "league.db", weights)
+    for k in range(2, FROZEN_CACHE + 6):
+        store.add_player(f"snap-{k}", "snapshot", frames=100 * k, parent="learner", path=weights)
+    store.publish(2)
+    worker = source(store, latest_self=0.0, snapshots=1.0, bt=0.0, pfsp_weighting="uniform")
+    rng = np.random.default_rng(0)
+    drawn = {worker(lane, rng).opponent_id for lane in range(60)}
+    assert len(drawn) > FROZEN_CACHE and len(worker._frozen) == FROZEN_CACHE
+
+
+def test_a_policy_opponent_samples_from_its_own_stream_and_leaves_the_workers_untouched(weights):
+    import torch
+
+    from league.train.opponents import FrozenPolicy, PolicyPlayer
+    from envs import parallel_env
+
+    env = parallel_env(map_size=(200.0, 160.0), max_steps=30)
+    observations, _ = env.reset(seed=0)
+    frozen = FrozenPolicy(MODEL, weights)
+    actions = []
+    for _ in range(2):
+        player = PolicyPlayer(frozen)
+        torch.manual_seed(123)
+        before = torch.get_rng_state()
+        player.reset(5)
+        actions.append([player.act(observations["player_0"]) for _ in range(3)])
+        assert torch.equal(torch.get_rng_state(), before)  # the worker's stream (the learner's sampling) untouched
+    assert all(np.array_equal(a, b) for a, b in zip(*actions))  # its own stream follows its seed

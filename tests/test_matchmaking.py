@@ -67,3 +67,21 @@ def test_a_matchup_is_a_function_of_the_view_and_the_generator():
     assert len({name for name, _ in draws}) == 4
     restricted = [choose_matchup(view, mix, "uniform", [2, 5], np.random.default_rng(s))[1] for s in range(200)]
     assert set(restricted) == {2, 5}
+
+
+def test_decayed_win_rates_follow_the_learner_as_it_is_now():
+    from league.matchmaking import decayed_tally, tally_win_rate
+
+    lifetime, decayed = (0.0, 0.0), (0.0, 0.0)
+    for score in [0.0] * 100 + [1.0] * 100:  # lost every match, then won every one
+        lifetime, decayed = decayed_tally(lifetime, score, 1.0), decayed_tally(decayed, score, 0.99)
+    assert tally_win_rate(lifetime) == pytest.approx(0.5)
+    assert tally_win_rate(decayed) > 0.7
+
+
+def test_one_early_result_does_not_decide_how_often_an_opponent_is_played():
+    from league.matchmaking import decayed_tally, tally_win_rate
+
+    won, lost = (tally_win_rate(decayed_tally((0.0, 0.0), s, 0.99)) for s in (1.0, 0.0))
+    weights = pfsp_probabilities([won, lost], "hard")
+    assert weights[1] / weights[0] < 3  # one virtual draw made it 9

@@ -74,3 +74,20 @@ def test_no_readable_checkpoint_at_all_is_an_error_listing_them(tmp_path):
     with pytest.raises(CheckpointError, match="no readable checkpoint"):
         load_latest(tmp_path)
     assert load_latest(tmp_path / "empty") is None
+
+
+def test_a_temp_file_left_by_a_write_killed_half_way_is_removed_at_the_next_save(tmp_path):
+    leftover = tmp_path / "update-00000003.pt.abc123.tmp"
+    leftover.write_bytes(b"\0" * 1000)
+    save_checkpoint(tmp_path, {"networks": {}, "learner": {}, "counters": {}, "rng": {}}, 4, keep=3)
+    assert not leftover.exists() and [p.name for p in tmp_path.iterdir()] == ["update-00000004.pt"]
+
+
+def test_every_session_of_a_run_seeds_its_workers_apart(tmp_path):
+    from league.train.loop import collection_seed, next_session
+
+    sessions = [next_session(tmp_path) for _ in range(3)]  # a fresh run, then two resumes
+    assert sessions == [0, 1, 2] and len((tmp_path / "sessions").read_text().splitlines()) == 3
+    assert collection_seed(7, 4, 0) == 7 + 7919 * 4  # a fresh run's seeds are those of before
+    seeds = {collection_seed(7, u, s) for u in range(200) for s in range(5)}
+    assert len(seeds) == 1000  # two resumes from one checkpoint never share a seed

@@ -40,7 +40,8 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from league.bt import BTLevel, load_level
-from league.matchmaking import LATEST_SELF, NUM_REGIONS, LeagueView, OpponentMix, choose_matchup
+from league.matchmaking import (LATEST_SELF, NUM_REGIONS, LeagueView, OpponentMix, choose_matchup, decayed_tally,
+                                tally_win_rate)
 from league.store import LeagueStore, PlayerRecord, Published
 from league.players import BTPlayer, Player, RandomPlayer
 from models.config import ModelConfig
@@ -281,9 +282,10 @@ class LeagueSource:
     (snapshots are never altered), at most ``FROZEN_CACHE`` at a time; a
     snapshot's path is relative to the run directory. A snapshot that is
     retired in the store, or whose file fails to load here (a warning), is
-    left out of the pool. PFSP's win rates are decayed: every older match
-    against an opponent weighs ``league.pfsp_decay`` less (AlphaStar's
-    payoff), with one virtual draw, so they follow the learner as it is now.
+    left out of the pool. PFSP's win rates (and the regions') are decayed:
+    every older match against an opponent weighs ``league.pfsp_decay`` less
+    (AlphaStar's payoff), with ``matchmaking.PRIOR_GAMES`` virtual draws, so
+    they follow the learner as it is now.
     """
 
     def __init__(self, league, model: ModelConfig, decision_hz: float):
@@ -303,8 +305,8 @@ class LeagueSource:
         self._ids: dict[str, int] = {}  # player name -> player id, as of the view
         self._records: dict[str, PlayerRecord] = {}
         self._last_match = 0
-        self._vs: dict[str, list[float]] = {}  # opponent -> [score, games] of the learner
-        self._by_region = np.zeros((NUM_REGIONS, 2))  # region -> [score, games] of the learner
+        self._vs: dict[str, tuple[float, float]] = {}  # opponent -> (score, games) of the learner, decayed
+        self._by_region = [(0.0, 0.0)] * NUM_REGIONS  # region -> (score, games) of the learner, decayed
         self._started: dict[int, int] = {}  # lane -> matches started in it
         self._frozen: collections.OrderedDict[str, FrozenPolicy] = collections.OrderedDict()
         self._unloadable: set[str] = set()  # snapshots whose file failed to load in this worker
@@ -321,10 +323,8 @@ class LeagueSource:
             return
         for m in self._store.matches(purpose="train", where="id > ? AND id <= ? AND player_a = ? AND player_b != ?",
                                      args=(self._last_match, published.matches, LEARNER_NAME, LEARNER_NAME)):
-            tally = self._vs.setdefault(m.player_b, [0.0, 0.0])
-            tally[0] = self.decay * tally[0] + m.score_a
-            tally[1] = self.decay * tally[1] + 1.0
-            self._by_region[m.region] = self.decay * self._by_region[m.region] + (m.score_a, 1.0)
+            self._vs[m.player_b] = decayed_tally(self._vs.get(m.player_b, (0.0, 0.0)), m.score_a, self.decay)
+            self._by_region[m.region] = decayed_tally(self._by_region[m.region], m.score_a, self.decay)
         self._last_match = max(self._last_match, published.matches)
         self.version = published
         self._view(self._store.players(through=published.players))
@@ -338,7 +338,7 @@ class LeagueSource:
             bts = (stage_player(self.stages[self.stage])[0],)
         else:
             bts = tuple(p.name for p in players if p.kind == "bt")
-        # score rates with one virtual draw, so an unplayed opponent or region counts as even
+        # score rates with virtual draws, so an unplayed opponent or region counts as even
         for p in players:  # a snapshot's file is checked once, when the worker first sees it
             if p.kind == "snapshot" and p.name not in self._checked:
                 self._checked.add(p.name)
@@ -350,8 +350,8 @@ class LeagueSource:
                      if p.kind == "snapshot" and not p.retired and p.name not in self._unloadable)
         self.view = LeagueView(
             snapshots=pool, bt_levels=bts,
-            win_rate={name: (s + 0.5) / (n + 1) for name, (s, n) in self._vs.items()},
-            region_win_rate=tuple((self._by_region[:, 0] + 0.5) / (self._by_region[:, 1] + 1)))
+            win_rate={name: tally_win_rate(tally) for name, tally in self._vs.items()},
+            region_win_rate=tuple(tally_win_rate(tally) for tally in self._by_region))
 
     def match_rng(self, lane: int, rng: np.random.Generator) -> np.random.Generator:
         """The generator of the next match in ``lane``: from the seed of the env's ``rng`` (its
