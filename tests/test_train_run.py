@@ -121,3 +121,18 @@ def test_a_bad_key_or_type_stops_the_run_at_start_naming_it(tmp_path, override, 
     assert code != 0
     assert message in output
     assert not (tmp_path / "run" / "checkpoints").exists()
+
+
+@pytest.mark.slow
+def test_a_worker_that_fails_at_start_ends_the_run_with_its_error_never_a_hang(tmp_path):
+    # a truncated snapshot as a fixed opponent: the worker raises while building its env; the run used to
+    # print the traceback and never exit (the weight scheme's queues deadlocked at interpreter exit)
+    good = tmp_path / "good.pt"
+    from models.snapshots import save_policy_weights
+
+    save_policy_weights(build_policy(load_model_config("default")).networks, good)
+    bad = tmp_path / "snap-7.pt"
+    bad.write_bytes(good.read_bytes()[:4096])
+    code, out = _run("scale=smoke", "logger.progress_bar=false", f"hydra.run.dir={tmp_path / 'run'}",
+                     f"league.opponents=[{{kind: snapshot, name: {bad}, weight: 1.0}}]", timeout=180)
+    assert code != 0 and f"policy snapshot {bad}" in out

@@ -11,6 +11,7 @@ passes over the whole batch.
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import os
 
 import torch
@@ -57,6 +58,25 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
     learns from the last one, so a batch arrives from whichever worker is
     done first and may be a few updates old.
     """
+    started_before = set(multiprocessing.active_children())
+    scheme = SharedMemWeightSyncScheme(atomic=True)
+    try:
+        return _make_collector(config, actor, seed, scheme)
+    except BaseException:
+        # A worker that failed to start (an opponent it cannot load) ends the run with its error. Shut the
+        # weight scheme down now: left to the garbage collector at exit, its queues deadlock and the run
+        # hangs. And no worker may outlive the error.
+        scheme.shutdown()
+        for process in set(multiprocessing.active_children()) - started_before:
+            process.terminate()
+            process.join(5.0)
+            if process.is_alive():
+                process.kill()
+        raise
+
+
+def _make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int,
+                    scheme: SharedMemWeightSyncScheme):
     c = config.collector
     make_env = functools.partial(make_match_env, config.env, c.lanes, config.league, config.model)
     sync = config.algo.mode == "sync"
@@ -72,7 +92,7 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
                               frames_per_batch=config.frames_per_batch, total_frames=-1, use_buffers=True,
                               track_policy_version=True,
                               num_threads=1,  # one thread per worker: the workers fill the cores
-                              weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+                              weight_sync_schemes={"policy": scheme},
                               **({"cat_results": 0} if sync else {}))
     collector.set_seed(seed)
     return collector
