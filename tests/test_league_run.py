@@ -5,13 +5,16 @@
   tensorboard scalars, and ``league.report`` lists them;
 - ``+experiment=bt_curriculum`` moves up the BT levels on evaluation rounds;
 - two runs of one seed play the same matchups;
-- a league run killed with SIGKILL and resumed keeps its players, its history and its ratings.
+- a league run killed with SIGKILL at several moments and resumed plays every match once, leaves no
+  snapshot of a lost branch, and its counters equal the store;
+- a moved run directory with a truncated snapshot resumes, retires the snapshot, finishes and reports.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,8 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from league.elo import BT_ANCHORS, fit_ratings
-from league.report import report
+from league.elo import BT_ANCHORS
+from league.report import fitted_ratings, report
 from league.store import LeagueStore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -122,49 +125,112 @@ def _league(run_dir: Path) -> tuple[dict, list, dict, dict]:
     """(players without their online rating, matches, online ratings, replayed online ratings)."""
     with LeagueStore(run_dir / "league.db") as store:
         players = store.players()
-        return ({p.name: (p.kind, p.frames, p.parent, p.path, p.anchored_rating, p.meta) for p in players},
+        return ({p.name: (p.kind, p.frames, p.parent, p.path, p.anchored_rating, p.meta, p.retired) for p in players},
                 store.matches(), {p.name: p.rating for p in players}, store.replayed_ratings())
 
 
-def _digest(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-@pytest.mark.slow
-def test_a_league_run_killed_with_sigkill_and_resumed_keeps_its_players_history_and_ratings(tmp_path):
-    run_dir = tmp_path / "run"
-    # 20 updates, a snapshot every 5, a checkpoint after nearly every update
-    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=1",
-                         f"hydra.run.dir={run_dir}")
-    with open(tmp_path / "killed.log", "w") as out:
+def _checkpointed(run_dir: Path) -> int:
+    """The update of the newest checkpoint (0: none yet)."""
+    names = sorted((run_dir / "checkpoints").glob("update-*.pt"))
+    return int(names[-1].stem.split("-")[1]) if names else 0
+
+
+def _kill_when(command: list[str], run_dir: Path, log: Path, ready) -> None:
+    """Start the run and SIGKILL it (with its workers) once ``ready(store)`` holds."""
+    with open(log, "w") as out:
         run = subprocess.Popen(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
         while True:
-            assert run.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
-            assert time.monotonic() < deadline, "no snapshot and checkpoint in time"
-            if (run_dir / "league.db").exists() and list((run_dir / "checkpoints").glob("update-*.pt")):
+            assert run.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, "the moment to kill never came"
+            if (run_dir / "league.db").exists():
                 with LeagueStore(run_dir / "league.db") as store:
-                    if store.players(kind="snapshot"):
+                    if ready(store):
                         break
-            time.sleep(0.2)
+            time.sleep(0.1)
     finally:
         os.killpg(run.pid, signal.SIGKILL)  # the run and its collector worker, at once
         run.wait()
-    players, matches, ratings, replayed = _league(run_dir)  # the killed run's database opens
-    assert replayed == ratings and matches
-    snapshots = {name: _digest(rec[3]) for name, rec in players.items() if rec[0] == "snapshot"}
 
-    finish(league_run(f"resume={run_dir}"))
-    players_after, matches_after, ratings_after, replayed_after = _league(run_dir)
-    assert {name: players_after[name] for name in players} == players  # nobody altered
-    assert {name: _digest(players_after[name][3]) for name in snapshots} == snapshots
-    taken = {name: rec for name, rec in players_after.items() if rec[0] == "snapshot"}
-    assert sorted(taken) == sorted(f"snap-{u}" for u in (5, 10, 15, 20))  # each once, none twice
-    assert all(rec[1] == 256 * int(name.split("-")[1]) for name, rec in taken.items())
-    assert sorted(Path(p).name for p in (run_dir / "snapshots").iterdir()) == sorted(f"{n}.pt" for n in taken)
-    assert matches_after[:len(matches)] == matches and len(matches_after) > len(matches)  # history intact
-    assert replayed_after == ratings_after  # every match moved the online ratings exactly once
-    anchors = {name: rec[4] for name, rec in players_after.items() if rec[4] is not None}
-    fit = fit_ratings([m.as_result() for m in matches_after], anchors, players=players_after)
-    assert {r.player.name: r.rating for r in report(run_dir, bootstrap=0)} == fit
+
+def _assert_one_history(run_dir: Path, updates: int = 20) -> None:
+    """Every match once, no lost branch, the run's counters equal to the store."""
+    from league.train.checkpoints import load_latest
+
+    players, matches, ratings, replayed = _league(run_dir)
+    assert replayed == ratings  # every match moved the online ratings exactly once
+    seeds = [(m.purpose, m.seed) for m in matches]
+    assert len(set(seeds)) == len(seeds)  # no match played twice
+    taken = {name: rec for name, rec in players.items() if rec[0] == "snapshot"}
+    assert sorted(taken) == sorted(f"snap-{u}" for u in range(5, updates + 1, 5))
+    assert all(rec[1] == 256 * int(name.split("-")[1]) and rec[5]["version"] == int(name.split("-")[1])
+               for name, rec in taken.items())
+    assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == sorted(f"{n}.pt" for n in taken)
+    train = [m for m in matches if m.purpose == "train"]
+    # no lost branch: the learner only ever played snapshots older than itself
+    assert all(m.version >= taken[m.player_b][5]["version"] for m in train if m.player_b in taken)
+    state, _ = load_latest(run_dir / "checkpoints")
+    assert state["counters"]["updates"] == updates and state["counters"]["matches"] == len(train)
+    assert [m.version for m in train] == sorted(m.version for m in train)
+
+
+@pytest.mark.slow
+def test_a_league_run_killed_at_several_moments_and_resumed_plays_every_match_once_with_no_lost_branch(tmp_path):
+    run_dir = tmp_path / "run"
+    # 20 updates, a snapshot every 5, a checkpoint every few updates: a kill often lands past the last one
+    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=3",
+                         f"hydra.run.dir={run_dir}")
+    resume = league_run(f"resume={run_dir}")
+    # a kill just after the first snapshot (maybe before its checkpoint), one a few updates on, one right
+    # after a resume has started playing
+    _kill_when(command, run_dir, tmp_path / "1.log", lambda store: store.players(kind="snapshot"))
+    _kill_when(resume, run_dir, tmp_path / "2.log", lambda store: len(store.players(kind="snapshot")) >= 2
+               and (store.published().update if store.published() else 0) > _checkpointed(run_dir))
+    first = len(_league(run_dir)[1])
+    _kill_when(resume, run_dir, tmp_path / "3.log", lambda store: len(store.matches()) > first)
+    kept = {n: _digest(run_dir / "snapshots" / f"{n}.pt") for n in _league(run_dir)[0] if n.startswith("snap-")
+            if int(n.split("-")[1]) <= _checkpointed(run_dir)}
+    finish(resume)
+    _assert_one_history(run_dir)
+    # the snapshots behind the last checkpoint were kept as they were
+    assert {n: _digest(run_dir / "snapshots" / f"{n}.pt") for n in kept} == kept
+    rows = {r.player.name: r.rating for r in report(run_dir, bootstrap=0)}
+    assert rows == pytest.approx(fitted_ratings(_records(run_dir), _league(run_dir)[1]), nan_ok=True)
+
+
+def _records(run_dir: Path):
+    with LeagueStore(run_dir / "league.db") as store:
+        return store.players()
+
+
+@pytest.mark.slow
+def test_a_moved_run_with_a_truncated_snapshot_resumes_retires_it_finishes_and_reports(tmp_path):
+    run_dir = tmp_path / "run"
+    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=1",
+                         f"hydra.run.dir={run_dir}")
+    _kill_when(command, run_dir, tmp_path / "1.log", lambda store: _checkpointed(run_dir) >= 6)
+    moved = tmp_path / "elsewhere" / "moved"
+    moved.parent.mkdir()
+    shutil.move(run_dir, moved)
+    snap = moved / "snapshots" / "snap-5.pt"
+    snap.write_bytes(snap.read_bytes()[:2048])  # a truncated write
+    with open(tmp_path / "2.log", "w") as out:
+        done = subprocess.run(league_run(f"resume={moved}"), cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                              timeout=300)
+    printed = (tmp_path / "2.log").read_text()
+    assert done.returncode == 0, printed[-3000:]
+    assert "snapshot snap-5 retired from the pool" in printed
+    players, matches, _, _ = _league(moved)
+    assert "unreadable" in players["snap-5"][6] and all(rec[6] is None for n, rec in players.items()
+                                                        if n != "snap-5")
+    resumed_at = max(m.id for m in matches if m.version is not None and m.version < 6)
+    assert not [m for m in matches if m.id > resumed_at and m.player_b == "snap-5"]  # out of the pool
+    assert all(not Path(rec[3]).is_absolute() for rec in players.values() if rec[3])
+    assert not run_dir.exists()  # nothing was read from, or written to, the old place
+    rows = {r.player.name: r for r in report(moved, bootstrap=10)}
+    assert rows["snap-5"].player.retired and (moved / "leaderboard.md").is_file()
