@@ -337,9 +337,10 @@ class LeagueManager:
 
     def scalars(self) -> dict[str, float]:
         """Tensorboard: ``league/elo_online_learner`` (the learner's online rating; the report's is the batch
-        fit, logged for each new snapshot as ``league/elo_fit_snapshot``), ``mix/kind_<kind>`` and ``mix/<opponent>`` (share of
-        the recent training matches; a snapshot's share from its first match on, 0 once it is out of the
-        window), ``region/win_rate_<r>`` (recent non-mirror matches) and ``curriculum/stage`` (index)."""
+        fit, logged for each new snapshot as ``league/elo_fit_snapshot``), ``mix/kind_<kind>`` and
+        ``mix/<opponent>`` (share of the recent training matches; a snapshot's share from its first match on,
+        0 once it is out of the window), ``region/win_rate_<r>`` (recent non-mirror matches) and
+        ``curriculum/stage`` (index)."""
         out = {"league/elo_online_learner": self.store.player(LEARNER_NAME).rating}
         if self.recent:
             n = len(self.recent)

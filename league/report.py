@@ -241,8 +241,8 @@ def header(b: Board) -> str:
     return f"{b.frames:,} frames, {b.matches} matches ({share} mirror, not rated), last match {last}"
 
 
-def markdown(rows: list[Row] | Board, mirror_matches: int = 0, min_games: int = MIN_GAMES) -> str:
-    b = rows if isinstance(rows, Board) else Board(rows, {}, {}, mirror_matches, mirror_matches, 0)
+def markdown(b: Board, min_games: int = MIN_GAMES) -> str:
+    """leaderboard.md: the header, the table, the legend, superiority and the payoff matrix."""
     head = columns(b)
     lines = [header(b), "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     lines += ["| " + " | ".join(cells(r)) + " |" for r in b.rows]
@@ -362,12 +362,16 @@ def read_board(run_dir: str | Path, bootstrap: int = 200, min_games: int = MIN_G
 
 def report(run_dir: str | Path, bootstrap: int = 200, min_games: int = MIN_GAMES) -> list[Row]:
     """Write RUN_DIR/leaderboard.md, elo.png and payoff.png; return the rows."""
-    run_dir = Path(run_dir)
     b = read_board(run_dir, bootstrap, min_games)
+    write(b, Path(run_dir), min_games)
+    return b.rows
+
+
+def write(b: Board, run_dir: Path, min_games: int = MIN_GAMES) -> None:
+    """The report's files in ``run_dir``: leaderboard.md, elo.png and payoff.png."""
     (run_dir / "leaderboard.md").write_text(markdown(b, min_games=min_games))
     plot_ratings(b.rows, run_dir / "elo.png")
     plot_payoff(b, run_dir / "payoff.png")
-    return b.rows
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -377,15 +381,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--bootstrap", type=int, default=200, help="resampled histories for the intervals")
     parser.add_argument("--min-games", type=int, default=MIN_GAMES, help="rated games below which a player is unrated")
     args = parser.parse_args(argv)
+    for flag, value in (("--bootstrap", args.bootstrap), ("--min-games", args.min_games)):
+        if value < 0:
+            parser.error(f"{flag}={value}: expected a count >= 0")
     run_dir = Path(args.run_dir)
     try:
         b = read_board(run_dir, args.bootstrap, args.min_games)
     except StoreError as err:
         print(f"league.report: {err}", file=sys.stderr)
         sys.exit(2)
-    (run_dir / "leaderboard.md").write_text(markdown(b, min_games=args.min_games))
-    plot_ratings(b.rows, run_dir / "elo.png")
-    plot_payoff(b, run_dir / "payoff.png")
+    write(b, run_dir, args.min_games)
     from rich.console import Console
     from rich.table import Table
 

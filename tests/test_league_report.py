@@ -250,7 +250,7 @@ def test_a_player_above_every_bt_level_is_reported_by_its_lower_bound():
     players += [PlayerRecord(n, "bt", 0, None, None, r, r, {}) for n, r in BT.items()]
     matches = [MatchRecord(i, "learner", "bt_hard", 0, 0, 1.0 if i % 10 else 0.0, 1, 0, i, "eval", 0)
                for i in range(60)]
-    rows = {r.player.name: r for r in leaderboard(players, matches, bootstrap=50)}
-    learner = rows["learner"]
+    b = board(players, matches, bootstrap=50)
+    learner = next(r for r in b.rows if r.player.name == "learner")
     assert learner.lower_bound and learner.rating > 1200.0 and learner.low < learner.rating
-    assert f"| learner | learner | >= {learner.low:.0f} |" in markdown(leaderboard(players, matches, bootstrap=50))
+    assert f"| learner | learner | >= {learner.low:.0f} |" in markdown(b)

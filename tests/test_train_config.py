@@ -55,9 +55,10 @@ def test_scale_smoke_shrinks_every_experiment(experiment):
     assert smoke.scale == "smoke"
     assert smoke.collector.total_frames <= 4096 and smoke.collector.workers <= 1
     assert smoke.env.max_steps <= 300
-    # What the run is about is kept; only sizes shrink (the curriculum's evaluation rounds among them).
-    assert smoke.league.eval_matches <= full.league.eval_matches
-    assert dataclasses.replace(smoke.league, eval_matches=full.league.eval_matches) == full.league
+    # What the run is about is kept; only sizes shrink (the evaluation rounds and calibration among them).
+    sizes = ("eval_matches", "snapshot_eval_matches", "calibration_matches")
+    assert all(getattr(smoke.league, key) <= getattr(full.league, key) for key in sizes)
+    assert dataclasses.replace(smoke.league, **{key: getattr(full.league, key) for key in sizes}) == full.league
     assert smoke.model == full.model
 
 
