@@ -290,8 +290,11 @@ def plot_ratings(rows: list[Row], path: Path) -> dict[str, list[str]]:
             shown["bands"].append(r.player.name)
             ax.axhspan(r.low, r.high, color="grey", alpha=0.15, linewidth=0)
             ax.axhline(r.rating, linestyle="--", linewidth=1, color="grey")
-            ax.annotate(r.player.name, (0.0, r.rating), xycoords=("axes fraction", "data"), textcoords="offset points",
-                        xytext=(3, 2), fontsize=8, color="dimgrey")
+            # labels of levels in turn at the left and the right, so close levels stay readable
+            right = len(shown["bands"]) % 2 == 0
+            ax.annotate(r.player.name, (1.0 if right else 0.0, r.rating), xycoords=("axes fraction", "data"),
+                        textcoords="offset points", xytext=(-3 if right else 3, 2), fontsize=8, color="dimgrey",
+                        ha="right" if right else "left")
     snaps = sorted((r for r in drawn if r.player.kind == "snapshot"), key=lambda r: r.frames)
     if snaps:
         x = np.array([r.frames for r in snaps])

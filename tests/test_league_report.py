@@ -227,11 +227,12 @@ def test_superiority_and_payoff_follow_the_matches(tmp_path):
         b = board(store.players(), store.matches(), bootstrap=60)
     (older, newer, los), *_ = b.superiority()
     assert older == "snap-20" and los > 0.9  # 200 Elo of progress between them
-    score, games = b.payoff["bt_hard", "bt_easy"] if ("bt_hard", "bt_easy") in b.payoff else (None, 0)
-    assert games == 0  # the levels never met here
+    assert ("bt_hard", "bt_easy") not in b.payoff  # the levels never met here
     assert all(0.0 <= s <= 1.0 and n > 0 for s, n in b.payoff.values())
-    a_vs_b = b.payoff[("snap-20", "bt_easy")] if ("snap-20", "bt_easy") in b.payoff else None
-    assert a_vs_b is not None and math.isclose(a_vs_b[0] + b.payoff[("bt_easy", "snap-20")][0], 1.0)
+    assert all(math.isclose(s + b.payoff[o, p][0], 1.0) and n == b.payoff[o, p][1]
+               for (p, o), (s, n) in b.payoff.items())
+    games_vs_hard = sum(n for (p, o), (_, n) in b.payoff.items() if o == "bt_hard")
+    assert games_vs_hard == 90  # every fourth of the 360 rated matches
 
 
 def test_the_chart_draws_snapshots_at_their_frames_the_learner_apart_and_no_unplayed_player(tmp_path):

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from league.elo import BT_ANCHORS
-from league.report import fitted_ratings, report
+from league.report import board, fitted_ratings, plot_ratings, report
 from league.store import LeagueStore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,6 +82,14 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
     assert all(rows[p.name].games > 0 for p in snapshots)
     assert rows["learner"].frames == matches[-1].frames  # the newest version, at its own frames
     assert all((run_dir / f).is_file() for f in ("leaderboard.md", "elo.png", "payoff.png"))
+    # the report after every match of this short run: never a crash, every interval around its rating
+    with LeagueStore(run_dir / "league.db", readonly=True) as store:
+        history = store.matches()
+    for k in range(1, len(history) + 1):
+        young = board(list(players.values()), history[:k], bootstrap=3)
+        assert all(r.games == 0 or r.low <= r.rating <= r.high for r in young.rows)
+        if k % 25 == 1:
+            plot_ratings(young.rows, run_dir / "young.png")
     logged = scalars(run_dir)
     assert [step for step, _ in logged["league/elo_online_learner"]] == [256 * u for u in range(1, 11)]
     assert logged["league/elo_online_learner"][-1][1] == pytest.approx(players["learner"].rating)
