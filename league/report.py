@@ -269,8 +269,12 @@ def markdown(b: Board, min_games: int = MIN_GAMES) -> str:
 
 
 def payoff_players(b: Board) -> list[str]:
-    """The players of the payoff matrix: every one with a rated game, in the leaderboard's order."""
-    return [r.player.name for r in b.rows if r.games]
+    """The players of the payoff matrix, every one with a rated game: the others (BT levels) by rating,
+    then the learner's versions by frames trained, the learner last."""
+    played = [r for r in b.rows if r.games]
+    versions = sorted((r for r in played if r.player.kind in ("snapshot", "learner")),
+                      key=lambda r: (r.player.kind == "learner", r.frames))
+    return [r.player.name for r in played if r not in versions] + [r.player.name for r in versions]
 
 
 def plot_ratings(rows: list[Row], path: Path) -> dict[str, list[str]]:
