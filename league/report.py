@@ -274,7 +274,8 @@ def payoff_players(b: Board) -> list[str]:
     played = [r for r in b.rows if r.games]
     versions = sorted((r for r in played if r.player.kind in ("snapshot", "learner")),
                       key=lambda r: (r.player.kind == "learner", r.frames))
-    return [r.player.name for r in played if r not in versions] + [r.player.name for r in versions]
+    names = [r.player.name for r in versions]
+    return [r.player.name for r in played if r.player.name not in names] + names
 
 
 def plot_ratings(rows: list[Row], path: Path) -> dict[str, list[str]]:
