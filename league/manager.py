@@ -112,7 +112,8 @@ def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueSt
         else:  # rated by the fit from the calibration matches; online, it starts at its old anchor
             store.add_player(name, "bt", rating=rating, meta={"level": name, "calibrated": True})
     if calibrated:
-        calibrate(store, config.env, config.league.calibration_matches, config.seed + CALIBRATION_SEED)
+        calibrate(store, config.env, config.league.calibration_matches, config.seed + CALIBRATION_SEED,
+                  config.league.opponent_nsrl)
     retire_unreadable_snapshots(store)
     stages = config.league.curriculum
     for stage in stages:
@@ -147,9 +148,10 @@ def cut_back(store: LeagueStore, run_dir: Path, update: int) -> None:
                     [p.name for p in players])
 
 
-def calibrate(store: LeagueStore, arena, matches: int, seed: int) -> None:
+def calibrate(store: LeagueStore, arena, matches: int, seed: int, opponent_nsrl: bool = True) -> None:
     """``matches`` matches of every pair of BT levels in the run's arena (regions in turn, sides swapped),
-    recorded with purpose ``calibration``; nothing when the store holds them already (a resume)."""
+    recorded with purpose ``calibration``; nothing when the store holds them already (a resume). With
+    ``opponent_nsrl`` false the levels play without the arena's NSRL rules, as they do in training."""
     from envs import parallel_env
     from league.bt import load_level
     from league.match import play_matches
@@ -163,7 +165,8 @@ def calibrate(store: LeagueStore, arena, matches: int, seed: int) -> None:
         for b in levels[i + 1:]:
             results = play_matches(lambda a=a: BTPlayer(load_level(a), arena.decision_hz),
                                    lambda b=b: BTPlayer(load_level(b), arena.decision_hz),
-                                   seeds=range(seed, seed + matches), env=env)
+                                   seeds=range(seed, seed + matches), env=env,
+                                   reset_options=None if opponent_nsrl else {"nsrl_agents": []})
             seed += matches
             for r in results.records:
                 store.record_match(a, b, r.score_a, side_a=r.side_a, region=r.region, length=r.length, frames=0,

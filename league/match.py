@@ -112,12 +112,15 @@ def player_seed(match_seed: int, player: int) -> int:
 
 def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[int],
                  regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
-                 env: ArenaParallelEnv | None = None, **env_overrides) -> MatchResults:
+                 env: ArenaParallelEnv | None = None, reset_options: dict | None = None,
+                 **env_overrides) -> MatchResults:
     """Play one match per seed between a player from each factory.
 
     ``env`` reuses an arena (its config and map); otherwise one is built from
     ``env_overrides`` (``envs.parallel_env`` keywords such as ``map_size``,
-    ``max_steps``). Returns every match's record and the totals."""
+    ``max_steps``). ``reset_options``: more of the arena's reset options for
+    every match (``nsrl_agents``, ...; the region is the match's own).
+    Returns every match's record and the totals."""
     regions = tuple(int(r) for r in regions)
     if not regions:
         raise ValueError("play_matches: regions is empty; give at least one spawn region 0..7")
@@ -133,16 +136,16 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
         # number of them: every region is played from both sides.
         flip = index // len(regions) if len(regions) % 2 == 0 else 0
         side_a = (index + flip) % 2 if swap_sides else 0
-        records.append(_play_one(env, players, names, index, int(seed), region, side_a))
+        records.append(_play_one(env, players, names, index, int(seed), region, side_a, reset_options or {}))
     return MatchResults(tuple(records))
 
 
 def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, region: int,
-              side_a: int) -> MatchRecord:
+              side_a: int, options: dict) -> MatchRecord:
     agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
     for k, player in enumerate(players):
         player.reset(player_seed(seed, k))
-    obs, infos = env.reset(seed=seed, options={"region": region})
+    obs, infos = env.reset(seed=seed, options={**options, "region": region})
     shots, hits = [0, 0], [0, 0]
     while env.agents:
         actions = {agents[k]: players[k].act(obs[agents[k]]) for k in (A, B)}

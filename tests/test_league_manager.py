@@ -318,3 +318,18 @@ def test_snapshot_paths_are_relative_to_the_run_so_a_moved_run_reads_its_own_fil
         assert record.path == "snapshots/snap-2.pt" and record.retired is None
         assert store.file(record.path) == tmp_path / "moved" / "snapshots" / "snap-2.pt"
         assert cfg.league.store == str((tmp_path / "moved" / "league.db").resolve())
+
+
+def test_calibration_plays_the_levels_as_training_does_without_the_nsrl_rules_when_opponents_lack_them(
+        tmp_path, monkeypatch):
+    import league.match
+    from league.match import MatchResults
+
+    asked = []
+    monkeypatch.setattr(league.match, "play_matches",
+                        lambda *a, reset_options=None, **k: asked.append(reset_options) or MatchResults())
+    for opponent_nsrl, expected in ((True, None), (False, {"nsrl_agents": []})):
+        asked.clear()
+        run = tmp_path / str(opponent_nsrl)
+        open_league(config(calibration_matches=2, opponent_nsrl=opponent_nsrl), run).close()
+        assert asked == [expected] * 3

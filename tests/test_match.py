@@ -156,3 +156,11 @@ def test_every_region_is_played_from_both_sides():
                            map_size=(200.0, 160.0), max_steps=3)
     sides = {(r.region, r.side_a) for r in results.records}
     assert sides == {(region, side) for region in range(8) for side in (0, 1)}
+
+
+def test_reset_options_reach_every_match(arena):
+    with pytest.raises(ValueError, match="nsrl_agents=\\['nobody'\\]"):
+        play_matches(RandomPlayer, RandomPlayer, seeds=[0], env=arena, reset_options={"nsrl_agents": ["nobody"]})
+    plain = play_matches(RandomPlayer, RandomPlayer, seeds=[0, 1], env=arena)
+    assert play_matches(RandomPlayer, RandomPlayer, seeds=[0, 1], env=arena,
+                        reset_options={"nsrl_agents": list(arena.possible_agents)}) == plain
