@@ -11,8 +11,8 @@ publishes the league's first version for the collector workers
     learner's online rating as its start, its path relative to the run
     directory), followed by its evaluation round against each BT level
     (``league.snapshot_eval_matches`` each, recorded as the snapshot's own
-    matches, purpose ``eval``); in a curriculum, every ``league.eval_every`` updates (more
-    often in a run too short for ``league.min_evaluations``) an evaluation
+    matches, purpose ``eval``); in a curriculum, every ``league.eval_every``
+    updates (more often in a run too short for ``league.min_evaluations``) an evaluation
     round of the current stage (its opponent and conditions), recorded with
     purpose ``eval``, which moves the stage up once its win rate reaches
     ``league.curriculum_threshold`` and down (never below the highest
@@ -100,7 +100,7 @@ def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueSt
     config.league.store = str(path.resolve())
     store = LeagueStore(path)
     if resume_at is not None:
-        cut_back(store, run_dir, resume_at)
+        cut_back(store, resume_at)
     if store.player(LEARNER_NAME) is None:
         store.add_player(LEARNER_NAME, "learner", meta={"experiment": config.experiment})
     calibrated = config.league.calibration_matches > 0
@@ -128,7 +128,7 @@ def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueSt
     return store
 
 
-def cut_back(store: LeagueStore, run_dir: Path, update: int) -> None:
+def cut_back(store: LeagueStore, update: int) -> None:
     """Back to the version published at ``update`` (that of the checkpoint a run resumes from; 0: before
     any checkpoint, the league as first published), deleting the files of the snapshots taken after it."""
     mark = store.mark(update)

@@ -278,9 +278,9 @@ class LeagueSource:
     lane's match count: the matchups are a function of the published league
     and the seed, not of the order in which lanes finish their matches.
     ``opponent_id`` is the opponent's player id in the store (the learner's
-    own in mirror matches). Snapshot networks are loaded once per file
-    (snapshots are never altered), at most ``FROZEN_CACHE`` at a time; a
-    snapshot's path is relative to the run directory. A snapshot that is
+    own in mirror matches). A snapshot's network is loaded when it is drawn
+    and kept while it is among the ``FROZEN_CACHE`` most recently drawn
+    (snapshots are never altered); its path is relative to the run directory. A snapshot that is
     retired in the store, or whose file fails to load here (a warning), is
     left out of the pool. PFSP's win rates (and the regions') are decayed:
     every older match against an opponent weighs ``league.pfsp_decay`` less
@@ -338,7 +338,6 @@ class LeagueSource:
             bts = (stage_player(self.stages[self.stage])[0],)
         else:
             bts = tuple(p.name for p in players if p.kind == "bt")
-        # score rates with virtual draws, so an unplayed opponent or region counts as even
         for p in players:  # a snapshot's file is checked once, when the worker first sees it
             if p.kind == "snapshot" and p.name not in self._checked:
                 self._checked.add(p.name)
@@ -348,6 +347,7 @@ class LeagueSource:
                     self._unloadable.add(p.name)
         pool = tuple(p.name for p in players
                      if p.kind == "snapshot" and not p.retired and p.name not in self._unloadable)
+        # score rates with virtual draws, so an unplayed opponent or region counts as even
         self.view = LeagueView(
             snapshots=pool, bt_levels=bts,
             win_rate={name: tally_win_rate(tally) for name, tally in self._vs.items()},
