@@ -41,7 +41,12 @@ the pool; a snapshot whose file cannot be read is retired with a warning.
 from __future__ import annotations
 
 import collections
+import dataclasses
+import hashlib
+import json
 import logging
+import os
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
@@ -112,8 +117,9 @@ def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueSt
         else:  # rated by the fit from the calibration matches; online, it starts at its old anchor
             store.add_player(name, "bt", rating=rating, meta={"level": name, "calibrated": True})
     if calibrated:
-        calibrate(store, config.env, config.league.calibration_matches, config.seed + CALIBRATION_SEED,
-                  config.league.opponent_nsrl)
+        g = config.league
+        calibrate(store, config.env, g.calibration_matches, config.seed + CALIBRATION_SEED, g.opponent_nsrl,
+                  None if g.calibration_cache is None else Path(g.calibration_cache).expanduser())
     retire_unreadable_snapshots(store)
     stages = config.league.curriculum
     for stage in stages:
@@ -148,19 +154,39 @@ def cut_back(store: LeagueStore, update: int) -> None:
                     [p.name for p in players])
 
 
-def calibrate(store: LeagueStore, arena, matches: int, seed: int, opponent_nsrl: bool = True) -> None:
+def calibrate(store: LeagueStore, arena, matches: int, seed: int, opponent_nsrl: bool = True,
+              cache: Path | None = None) -> None:
     """``matches`` matches of every pair of BT levels in the run's arena (regions in turn, sides swapped),
     recorded with purpose ``calibration``; nothing when the store holds them already (a resume). With
-    ``opponent_nsrl`` false the levels play without the arena's NSRL rules, as they do in training."""
+    ``opponent_nsrl`` false the levels play without the arena's NSRL rules, as they do in training.
+
+    ``cache``: a directory of earlier runs' calibrations, one file per :func:`calibration_key` (the arena,
+    the levels, the arena's and the trees' code, the setting): a run of the same arena takes them from
+    there instead of playing them again, and leaves its own there."""
+    if store.matches(purpose="calibration", last=1):
+        return
+    file = None if cache is None else cache / f"{calibration_key(arena, matches, seed, opponent_nsrl)}.json"
+    records = _cached(file) if file is not None else None
+    if records is None:
+        records = _play_calibration(arena, matches, seed, opponent_nsrl)
+        if file is not None:
+            _write_cache(file, records)
+    else:
+        log.info("calibration: %d matches from %s", len(records), file)
+    for a, b, score, side, region, length, match_seed in records:
+        store.record_match(a, b, score, side_a=side, region=region, length=length, frames=0, seed=match_seed,
+                           purpose="calibration")
+
+
+def _play_calibration(arena, matches: int, seed: int, opponent_nsrl: bool) -> list[list]:
+    """The calibration matches: [level a, level b, a's score, a's side, region, length, seed] each."""
     from envs import parallel_env
     from league.bt import load_level
     from league.match import play_matches
     from league.players import BTPlayer
 
-    if store.matches(purpose="calibration", last=1):
-        return
     env = parallel_env(config=arena)
-    levels = list(BT_ANCHORS)
+    levels, records = list(BT_ANCHORS), []
     for i, a in enumerate(levels):
         for b in levels[i + 1:]:
             results = play_matches(lambda a=a: BTPlayer(load_level(a), arena.decision_hz),
@@ -168,11 +194,57 @@ def calibrate(store: LeagueStore, arena, matches: int, seed: int, opponent_nsrl:
                                    seeds=range(seed, seed + matches), env=env,
                                    reset_options=None if opponent_nsrl else {"nsrl_agents": []})
             seed += matches
-            for r in results.records:
-                store.record_match(a, b, r.score_a, side_a=r.side_a, region=r.region, length=r.length, frames=0,
-                                   seed=r.seed, purpose="calibration")
+            records += [[a, b, r.score_a, r.side_a, r.region, r.length, r.seed] for r in results.records]
             log.info("calibration: %s", results.summary())
     env.close()
+    return records
+
+
+def calibration_key(arena, matches: int, seed: int, opponent_nsrl: bool) -> str:
+    """What the calibration's results depend on, as a digest: the arena config (and its map file), the
+    levels' files, the code of the arena and of the trees, and the calibration's own setting."""
+    import envs
+    import league.bt
+    from league.bt.levels import CONF_DIR
+
+    digest = hashlib.sha256(json.dumps({"arena": dataclasses.asdict(arena), "matches": matches, "seed": seed,
+                                        "opponent_nsrl": opponent_nsrl}, sort_keys=True, default=str).encode())
+    files = [CONF_DIR / f"{name}.yaml" for name in BT_ANCHORS]
+    files += [Path(arena.map_file)] if arena.map_file else []
+    for package in (envs, league.bt):
+        files += sorted(Path(package.__file__).parent.glob("*.py"))
+    for f in files:
+        digest.update(f.read_bytes())
+    return digest.hexdigest()[:32]
+
+
+def _cached(file: Path) -> list[list] | None:
+    """A cache file's records; None when there is none or it cannot be read (then the matches are played)."""
+    try:
+        records = json.loads(file.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(records, list) or not records or not all(isinstance(r, list) and len(r) == 7 for r in records):
+        log.warning("calibration cache %s is not a list of matches: played again", file)
+        return None
+    return records
+
+
+def _write_cache(file: Path, records: list[list]) -> None:
+    """Atomically, so a run reading it never sees half a file; a cache that cannot be written is no error."""
+    if not records:
+        return
+    tmp = None
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=file.parent, prefix=file.name + ".", suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(records, f)
+        os.replace(tmp, file)
+    except OSError as err:
+        log.warning("calibration cache %s not written: %s", file, err)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def retire_unreadable_snapshots(store: LeagueStore) -> None:

@@ -41,7 +41,7 @@ def config(**league) -> TrainConfig:
     # 10 updates of 256 frames: an evaluation round every 2 updates
     league = {"curriculum": STAGES, "curriculum_threshold": 0.75, "curriculum_demote_below": 0.25,
               "eval_matches": 4, "latest_self": 0.0, "snapshots": 0.0, "bt": 1.0, "calibration_matches": 0,
-              "snapshot_eval_matches": 0, **league}
+              "snapshot_eval_matches": 0, "calibration_cache": None, **league}
     return TrainConfig(model=MODEL, league=LeagueConfig(source="league", **league),
                        collector=CollectorConfig(workers=1, lanes=4, steps_per_batch=64, total_frames=2560))
 

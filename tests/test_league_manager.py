@@ -22,7 +22,7 @@ LEVELS = [CurriculumStage(opponent=level) for level in ("bt_easy", "bt_medium", 
 def config(**league) -> TrainConfig:
     # 10 updates of 256 frames: a snapshot and an evaluation round every 2 updates; no calibration matches
     # and no snapshot evaluation rounds unless a test asks for them
-    league = {"calibration_matches": 0, "snapshot_eval_matches": 0, **league}
+    league = {"calibration_matches": 0, "snapshot_eval_matches": 0, "calibration_cache": None, **league}
     return TrainConfig(model=load_model_config("small"), league=LeagueConfig(source="league", **league),
                        collector=CollectorConfig(workers=1, lanes=4, steps_per_batch=64, total_frames=2560))
 
@@ -333,3 +333,24 @@ def test_calibration_plays_the_levels_as_training_does_without_the_nsrl_rules_wh
         run = tmp_path / str(opponent_nsrl)
         open_league(config(calibration_matches=2, opponent_nsrl=opponent_nsrl), run).close()
         assert asked == [expected] * 3
+
+
+def test_a_second_run_of_the_same_arena_takes_its_calibration_from_the_cache(tmp_path, monkeypatch):
+    import dataclasses
+
+    import league.manager
+    from envs.config import make_config
+
+    played = []
+    real = league.manager._play_calibration
+    monkeypatch.setattr(league.manager, "_play_calibration", lambda *a: played.append(a) or real(*a))
+    cfg = config(calibration_matches=2, calibration_cache=str(tmp_path / "cache"))
+    cfg.env = make_config({"map_size": [200.0, 160.0], "max_steps": 30})
+    with open_league(cfg, tmp_path / "first") as first:
+        kept = [(m.player_a, m.player_b, m.score_a, m.seed) for m in first.matches(purpose="calibration")]
+    with open_league(cfg, tmp_path / "second") as second:
+        assert [(m.player_a, m.player_b, m.score_a, m.seed) for m in second.matches(purpose="calibration")] == kept
+    assert len(played) == 1 and len(list((tmp_path / "cache").glob("*.json"))) == 1
+    other = dataclasses.replace(cfg, env=make_config({"map_size": [200.0, 160.0], "max_steps": 31}))
+    open_league(other, tmp_path / "third").close()  # another arena: played anew
+    assert len(played) == 2 and len(list((tmp_path / "cache").glob("*.json"))) == 2

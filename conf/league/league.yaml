@@ -16,3 +16,4 @@ min_snapshots: 4       # ... fewer in a short run: at least 4 per run (scale=smo
 pfsp_decay: 0.99       # PFSP's win rates: every older match against an opponent weighs this much less
 snapshot_eval_matches: 16  # every new snapshot against each BT level, as itself (its own rating)
 calibration_matches: 32    # per pair of BT levels before training: their ratings around bt_medium; 0: fixed anchors
+calibration_cache: ~/.cache/arena-league/calibration  # shared by runs of one arena; null: none

@@ -146,6 +146,8 @@ class LeagueConfig:
     # matches per pair of BT levels played once per run before training, in its arena: the levels' ratings
     # around the one anchored level (league.elo.ANCHOR); 0: the fixed anchors of league.elo.BT_ANCHORS
     calibration_matches: int = 32
+    # calibration results shared by runs of one arena, BT code and setting (a file per key); null: none
+    calibration_cache: Optional[str] = "~/.cache/arena-league/calibration"
     pfsp_decay: float = 0.99  # PFSP's win rates: each older match against an opponent weighs this much less
 
 
