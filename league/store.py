@@ -364,15 +364,21 @@ class LeagueStore:
         return None if row is None else Published(row[0], row[1], row[2], row[3], json.loads(row[4]))
 
     def cut_back(self, mark: Published) -> tuple[list[MatchRecord], list[PlayerRecord]]:
-        """Back to ``mark``, in one transaction: the matches and players written after it are deleted,
-        the state it published (the curriculum's stage) is restored and the online ratings are the replay
-        of the history left. Returns (matches, players) deleted, for the caller to log and to remove the
+        """Back to ``mark``, in one transaction: the matches, players and published versions written after
+        it are deleted, it is the latest version again, the state it published (the curriculum's stage) is
+        restored and the online ratings are the replay of the history left. Returns (matches, players) deleted, for the caller to log and to remove the
         deleted snapshots' files."""
         matches = self.matches(where="id > ?", args=(mark.matches,))
         players = [p for p in self.players() if self.player_id(p.name) > mark.players]
         with self._transaction():
             self._db.execute("DELETE FROM matches WHERE id > ?", (mark.matches,))
             self._db.execute("DELETE FROM players WHERE rowid > ?", (mark.players,))
+            # the versions of the dropped part go too: a later resume must find this branch's marks
+            self._db.execute("DELETE FROM versions WHERE version > ?", (mark.version,))
+            if mark.version > 0:
+                self._set_state(PUBLISHED, asdict(mark))
+            else:
+                self._db.execute("DELETE FROM state WHERE key = ?", (PUBLISHED,))
             for key, value in mark.facts.items():
                 self._set_state(key, value)
             for name, rating in self.replayed_ratings().items():

@@ -274,9 +274,15 @@ def test_a_resume_cuts_the_store_back_to_its_checkpoint_leaving_no_lost_branch(t
     assert {p.name: p.rating for p in store.players()} == store.replayed_ratings()
     # the branch replayed from the checkpoint takes snap-6 anew, from its own weights
     manager = LeagueManager(cfg, tmp_path, store, FakeEvaluator([0.0] * 10))
-    _run_updates(manager, store, networks, 5, 6)
+    _run_updates(manager, store, networks, 5, 6)  # the checkpoint of update 6 is written here
     assert [p.name for p in store.players(kind="snapshot")] == ["snap-2", "snap-4", "snap-6"]
     assert len({m.seed for m in store.matches(purpose="eval")}) == len(store.matches(purpose="eval"))
+    # killed again: a second resume finds the marks of this branch, not of the one cut off
+    kept = (store.players(), store.matches())
+    _run_updates(manager, store, networks, 7, 7)
+    store.close()
+    with open_league(cfg, tmp_path, resume_at=6) as store:
+        assert (store.players(), store.matches()) == kept
 
 
 def test_a_resume_before_any_checkpoint_keeps_only_the_league_as_first_published(tmp_path, networks):
