@@ -115,13 +115,15 @@ def player_seed(match_seed: int, player: int) -> int:
 
 def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[int],
                  regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
-                 env: ArenaParallelEnv | None = None, replays: str | Path | None = None,
-                 **env_overrides) -> MatchResults:
+                 env: ArenaParallelEnv | None = None, reset_options: dict | None = None,
+                 replays: str | Path | None = None, **env_overrides) -> MatchResults:
     """Play one match per seed between a player from each factory.
 
     ``env`` reuses an arena (its config and map); otherwise one is built from
     ``env_overrides`` (``envs.parallel_env`` keywords such as ``map_size``,
-    ``max_steps``). ``replays``: a directory to save each match's replay in.
+    ``max_steps``). ``reset_options``: more of the arena's reset options for
+    every match (``nsrl_agents``, ...; the region is the match's own).
+    ``replays``: a directory to save each match's replay in.
     Returns every match's record and the totals."""
     regions = tuple(int(r) for r in regions)
     if not regions:
@@ -139,16 +141,16 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
         flip = index // len(regions) if len(regions) % 2 == 0 else 0
         side_a = (index + flip) % 2 if swap_sides else 0
         replay = None if replays is None else Path(replays) / f"match_{index:04d}_seed_{int(seed)}.npz"
-        records.append(_play_one(env, players, names, index, int(seed), region, side_a, replay))
+        records.append(_play_one(env, players, names, index, int(seed), region, side_a, reset_options or {}, replay))
     return MatchResults(tuple(records))
 
 
 def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, region: int,
-              side_a: int, replay: Path | None = None) -> MatchRecord:
+              side_a: int, options: dict, replay: Path | None = None) -> MatchRecord:
     agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
     for k, player in enumerate(players):
         player.reset(player_seed(seed, k))
-    options = {"region": region}
+    options = {**options, "region": region}
     obs, infos = env.reset(seed=seed, options=options)
     recorder = None
     if replay is not None:

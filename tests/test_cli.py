@@ -180,7 +180,7 @@ def test_league_report_help_and_a_directory_without_a_league(trained_run):
     code, output = _run("league.report", "--help", timeout=60)
     assert code == 0 and output.startswith("usage: python -m league.report ")
     code, output = _run("league.report", str(trained_run[0]), timeout=60)
-    assert code == 2 and "league.db not found: RUN_DIR must be a league run's directory" in output
+    assert code == 2 and "league.db: no such league store (a league run writes RUN_DIR/league.db)" in output
     assert "Traceback" not in output
 
 
@@ -195,7 +195,7 @@ def test_league_report_ends_with_what_it_wrote_and_what_comes_next(tmp_path):
                                seed=i)
     code, output = _run("league.report", str(tmp_path), "--bootstrap", "10", timeout=60)
     assert code == 0, output[-3000:]
-    assert f"wrote {tmp_path / 'leaderboard.md'} and {tmp_path / 'elo.png'}" in output
+    assert f"wrote {tmp_path / 'leaderboard.md'}, {tmp_path / 'elo.png'} and {tmp_path / 'payoff.png'}" in output
     assert f"next: python -m league.evaluate policy:{tmp_path}" in output
 
 

@@ -5,13 +5,16 @@
   tensorboard scalars, and ``league.report`` lists them;
 - ``+experiment=bt_curriculum`` moves up the BT levels on evaluation rounds;
 - two runs of one seed play the same matchups;
-- a league run killed with SIGKILL and resumed keeps its players, its history and its ratings.
+- a league run killed with SIGKILL at several moments and resumed plays every match once, leaves no
+  snapshot of a lost branch, and its counters equal the store;
+- a moved run directory with a truncated snapshot resumes, retires the snapshot, finishes and reports.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,8 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from league.elo import BT_ANCHORS, fit_ratings
-from league.report import report
+from league.elo import BT_ANCHORS
+from league.report import board, fitted_ratings, plot_ratings, report
 from league.store import LeagueStore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,9 +59,19 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
         published = store.published()
     snapshots = [p for p in players.values() if p.kind == "snapshot"]
     assert len(snapshots) >= 2
-    assert all(Path(p.path).is_file() and p.parent == "learner" and p.frames > 0 for p in snapshots)
-    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == BT_ANCHORS
-    assert all(m.player_a == "learner" for m in matches)
+    assert all(not Path(p.path).is_absolute() and (run_dir / p.path).is_file() and p.parent == "learner"
+               and p.frames > 0 for p in snapshots)
+    # one anchored level; the others rated from the calibration matches played before training
+    assert {p.name: p.anchored_rating for p in players.values() if p.kind == "bt"} == {
+        "bt_easy": None, "bt_medium": 1000.0, "bt_hard": None}
+    with LeagueStore(run_dir / "league.db") as store:
+        calibration = store.matches(purpose="calibration")
+        snapshot_rounds = [m for m in store.matches(purpose="eval") if m.player_a.startswith("snap-")]
+    assert len(calibration) == 3 * 8 and {m.frames for m in calibration} == {0}
+    assert {(m.player_a, m.player_b) for m in snapshot_rounds} == {
+        (p.name, bt) for p in snapshots for bt in BT_ANCHORS}  # every snapshot played every level
+    assert all(m.player_a == "learner" and m.version is not None for m in matches)
+    assert [m.version for m in matches] == sorted(m.version for m in matches)
     against = {players[m.player_b].kind for m in matches}
     assert against == {"learner", "snapshot", "bt"}  # the learner: mirror matches, recorded and unrated
     assert len({m.region for m in matches}) > 1
@@ -66,11 +79,21 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
     rows = {r.player.name: r for r in report(run_dir, bootstrap=20)}
     assert set(rows) == set(players)
     assert all(rows[name].games > 0 for name in {m.player_b for m in matches if m.rated})
-    assert rows["learner"].games == sum(m.rated for m in matches)
-    assert (run_dir / "leaderboard.md").is_file() and (run_dir / "elo.png").is_file()
+    assert all(rows[p.name].games > 0 for p in snapshots)
+    assert rows["learner"].frames == matches[-1].frames  # the newest version, at its own frames
+    assert all((run_dir / f).is_file() for f in ("leaderboard.md", "elo.png", "payoff.png"))
+    # the report after every match of this short run: never a crash, every interval around its rating
+    with LeagueStore(run_dir / "league.db", readonly=True) as store:
+        history = store.matches()
+    for k in range(1, len(history) + 1):
+        young = board(list(players.values()), history[:k], bootstrap=3)
+        assert all(r.games == 0 or r.low <= r.rating <= r.high for r in young.rows)
+        if k % 25 == 1:
+            plot_ratings(young.rows, run_dir / "young.png")
     logged = scalars(run_dir)
-    assert [step for step, _ in logged["league/elo_learner"]] == [256 * u for u in range(1, 11)]
-    assert logged["league/elo_learner"][-1][1] == pytest.approx(players["learner"].rating)
+    assert [step for step, _ in logged["league/elo_online_learner"]] == [256 * u for u in range(1, 11)]
+    assert logged["league/elo_online_learner"][-1][1] == pytest.approx(players["learner"].rating)
+    assert [step for step, _ in logged["league/elo_fit_snapshot"]] == sorted(p.frames for p in snapshots)
     assert {"mix/kind_mirror", "mix/kind_snapshot", "mix/kind_bt", "mix/bt_easy"} <= set(logged)
     assert any(tag.startswith("mix/snap-") for tag in logged)
     assert any(tag.startswith("region/win_rate_") for tag in logged)
@@ -82,7 +105,7 @@ def test_the_bt_curriculum_moves_up_a_level_after_each_evaluation_round_that_pas
     finish(league_run("+experiment=bt_curriculum", *SMOKE, "league.curriculum_threshold=0.0",
                       "league.eval_matches=4", f"hydra.run.dir={run_dir}"))
     with LeagueStore(run_dir / "league.db") as store:
-        evals = store.matches(purpose="eval")
+        evals = store.matches(purpose="eval", where="player_a = 'learner'")  # the curriculum's rounds
         train = store.matches(purpose="train")
         assert store.get_state("curriculum_stage") == 2
     rounds = [evals[i:i + 4] for i in range(0, len(evals), 4)]
@@ -110,49 +133,112 @@ def _league(run_dir: Path) -> tuple[dict, list, dict, dict]:
     """(players without their online rating, matches, online ratings, replayed online ratings)."""
     with LeagueStore(run_dir / "league.db") as store:
         players = store.players()
-        return ({p.name: (p.kind, p.frames, p.parent, p.path, p.anchored_rating, p.meta) for p in players},
+        return ({p.name: (p.kind, p.frames, p.parent, p.path, p.anchored_rating, p.meta, p.retired) for p in players},
                 store.matches(), {p.name: p.rating for p in players}, store.replayed_ratings())
 
 
-def _digest(path: str) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-@pytest.mark.slow
-def test_a_league_run_killed_with_sigkill_and_resumed_keeps_its_players_history_and_ratings(tmp_path):
-    run_dir = tmp_path / "run"
-    # 20 updates, a snapshot every 5, a checkpoint after nearly every update
-    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=1",
-                         f"hydra.run.dir={run_dir}")
-    with open(tmp_path / "killed.log", "w") as out:
+def _checkpointed(run_dir: Path) -> int:
+    """The update of the newest checkpoint (0: none yet)."""
+    names = sorted((run_dir / "checkpoints").glob("update-*.pt"))
+    return int(names[-1].stem.split("-")[1]) if names else 0
+
+
+def _kill_when(command: list[str], run_dir: Path, log: Path, ready) -> None:
+    """Start the run and SIGKILL it (with its workers) once ``ready(store)`` holds."""
+    with open(log, "w") as out:
         run = subprocess.Popen(command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 240
         while True:
-            assert run.poll() is None, (tmp_path / "killed.log").read_text()[-3000:]
-            assert time.monotonic() < deadline, "no snapshot and checkpoint in time"
-            if (run_dir / "league.db").exists() and list((run_dir / "checkpoints").glob("update-*.pt")):
+            assert run.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, "the moment to kill never came"
+            if (run_dir / "league.db").exists():
                 with LeagueStore(run_dir / "league.db") as store:
-                    if store.players(kind="snapshot"):
+                    if ready(store):
                         break
-            time.sleep(0.2)
+            time.sleep(0.1)
     finally:
         os.killpg(run.pid, signal.SIGKILL)  # the run and its collector worker, at once
         run.wait()
-    players, matches, ratings, replayed = _league(run_dir)  # the killed run's database opens
-    assert replayed == ratings and matches
-    snapshots = {name: _digest(rec[3]) for name, rec in players.items() if rec[0] == "snapshot"}
 
-    finish(league_run(f"resume={run_dir}"))
-    players_after, matches_after, ratings_after, replayed_after = _league(run_dir)
-    assert {name: players_after[name] for name in players} == players  # nobody altered
-    assert {name: _digest(players_after[name][3]) for name in snapshots} == snapshots
-    taken = {name: rec for name, rec in players_after.items() if rec[0] == "snapshot"}
-    assert sorted(taken) == sorted(f"snap-{u}" for u in (5, 10, 15, 20))  # each once, none twice
-    assert all(rec[1] == 256 * int(name.split("-")[1]) for name, rec in taken.items())
-    assert sorted(Path(p).name for p in (run_dir / "snapshots").iterdir()) == sorted(f"{n}.pt" for n in taken)
-    assert matches_after[:len(matches)] == matches and len(matches_after) > len(matches)  # history intact
-    assert replayed_after == ratings_after  # every match moved the online ratings exactly once
-    anchors = {name: rec[4] for name, rec in players_after.items() if rec[4] is not None}
-    fit = fit_ratings([m.as_result() for m in matches_after], anchors, players=players_after)
-    assert {r.player.name: r.rating for r in report(run_dir, bootstrap=0)} == fit
+
+def _assert_one_history(run_dir: Path, updates: int = 20) -> None:
+    """Every match once, no lost branch, the run's counters equal to the store."""
+    from league.train.checkpoints import load_latest
+
+    players, matches, ratings, replayed = _league(run_dir)
+    assert replayed == ratings  # every match moved the online ratings exactly once
+    seeds = [(m.purpose, m.seed) for m in matches]
+    assert len(set(seeds)) == len(seeds)  # no match played twice
+    taken = {name: rec for name, rec in players.items() if rec[0] == "snapshot"}
+    assert sorted(taken) == sorted(f"snap-{u}" for u in range(5, updates + 1, 5))
+    assert all(rec[1] == 256 * int(name.split("-")[1]) and rec[5]["version"] == int(name.split("-")[1])
+               for name, rec in taken.items())
+    assert sorted(p.name for p in (run_dir / "snapshots").iterdir()) == sorted(f"{n}.pt" for n in taken)
+    train = [m for m in matches if m.purpose == "train"]
+    # no lost branch: the learner only ever played snapshots older than itself
+    assert all(m.version >= taken[m.player_b][5]["version"] for m in train if m.player_b in taken)
+    state, _ = load_latest(run_dir / "checkpoints")
+    assert state["counters"]["updates"] == updates and state["counters"]["matches"] == len(train)
+    assert [m.version for m in train] == sorted(m.version for m in train)
+
+
+@pytest.mark.slow
+def test_a_league_run_killed_at_several_moments_and_resumed_plays_every_match_once_with_no_lost_branch(tmp_path):
+    run_dir = tmp_path / "run"
+    # 20 updates, a snapshot every 5, a checkpoint every few updates: a kill often lands past the last one
+    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=3",
+                         f"hydra.run.dir={run_dir}")
+    resume = league_run(f"resume={run_dir}")
+    # a kill just after the first snapshot (maybe before its checkpoint), one a few updates on, one right
+    # after a resume has started playing
+    _kill_when(command, run_dir, tmp_path / "1.log", lambda store: store.players(kind="snapshot"))
+    _kill_when(resume, run_dir, tmp_path / "2.log", lambda store: len(store.players(kind="snapshot")) >= 2
+               and (store.published().update if store.published() else 0) > _checkpointed(run_dir))
+    first = len(_league(run_dir)[1])
+    _kill_when(resume, run_dir, tmp_path / "3.log", lambda store: len(store.matches()) > first)
+    kept = {n: _digest(run_dir / "snapshots" / f"{n}.pt") for n in _league(run_dir)[0] if n.startswith("snap-")
+            if int(n.split("-")[1]) <= _checkpointed(run_dir)}
+    finish(resume)
+    _assert_one_history(run_dir)
+    # the snapshots behind the last checkpoint were kept as they were
+    assert {n: _digest(run_dir / "snapshots" / f"{n}.pt") for n in kept} == kept
+    rows = {r.player.name: r.rating for r in report(run_dir, bootstrap=0)}
+    assert rows == pytest.approx(fitted_ratings(_records(run_dir), _league(run_dir)[1]), nan_ok=True)
+
+
+def _records(run_dir: Path):
+    with LeagueStore(run_dir / "league.db") as store:
+        return store.players()
+
+
+@pytest.mark.slow
+def test_a_moved_run_with_a_truncated_snapshot_resumes_retires_it_finishes_and_reports(tmp_path):
+    run_dir = tmp_path / "run"
+    command = league_run("+experiment=selfplay", *SMOKE, "collector.total_frames=5120", "logger.checkpoint_seconds=1",
+                         f"hydra.run.dir={run_dir}")
+    _kill_when(command, run_dir, tmp_path / "1.log", lambda store: _checkpointed(run_dir) >= 6)
+    moved = tmp_path / "elsewhere" / "moved"
+    moved.parent.mkdir()
+    shutil.move(run_dir, moved)
+    snap = moved / "snapshots" / "snap-5.pt"
+    snap.write_bytes(snap.read_bytes()[:2048])  # a truncated write
+    with open(tmp_path / "2.log", "w") as out:
+        done = subprocess.run(league_run(f"resume={moved}"), cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+                              timeout=300)
+    printed = (tmp_path / "2.log").read_text()
+    assert done.returncode == 0, printed[-3000:]
+    assert "snapshot snap-5 retired from the pool" in printed
+    players, matches, _, _ = _league(moved)
+    assert "unreadable" in players["snap-5"][6] and all(rec[6] is None for n, rec in players.items()
+                                                        if n != "snap-5")
+    resumed_at = max(m.id for m in matches if m.version is not None and m.version < 6)
+    assert not [m for m in matches if m.id > resumed_at and m.player_b == "snap-5"]  # out of the pool
+    assert all(not Path(rec[3]).is_absolute() for rec in players.values() if rec[3])
+    assert not run_dir.exists()  # nothing was read from, or written to, the old place
+    rows = {r.player.name: r for r in report(moved, bootstrap=10)}
+    assert rows["snap-5"].player.retired and (moved / "leaderboard.md").is_file()
