@@ -78,6 +78,11 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.matches < 1:
         parser.error("--matches must be at least 1")
+    import torch
+
+    # one thread per process, as training's workers: with torch's default threads a policy's small
+    # per-step inference ran evaluation at 13-26 match-steps/s on 2 cores, against 161 with one
+    torch.set_num_threads(1)
     overrides = {} if args.map_size is None else {"map_size": tuple(args.map_size)}
     if args.max_steps is not None:
         overrides["max_steps"] = args.max_steps
