@@ -145,31 +145,68 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
 
 def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, region: int,
               side_a: int, replay: Path | None = None) -> MatchRecord:
-    agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
-    for k, player in enumerate(players):
-        player.reset(player_seed(seed, k))
-    options = {"region": region}
-    obs, infos = env.reset(seed=seed, options=options)
-    recorder = None
+    match = Match(env, players, names, index, seed, region, side_a, record_replay=replay is not None)
+    while not match.over:
+        match.step()
     if replay is not None:
-        from league.replay import ReplayRecorder
+        match.replay().save(replay)
+    return match.record()
 
+
+class Match:
+    """One match in play, a decision at a time: the runner plays it through at once, ``league.play``
+    one decision every tenth of a second, with a person as one of the players.
+
+    Made, it resets the players and the arena; ``step`` plays one decision; once ``over``, ``record``
+    gives its MatchRecord and (with ``record_replay``) ``replay`` its Replay."""
+
+    def __init__(self, env: ArenaParallelEnv, players, names, index: int, seed: int, region: int, side_a: int,
+                 record_replay: bool = False):
+        self.env, self.players, self.names = env, players, tuple(names)
+        self.index, self.seed, self.region, self.side_a = index, seed, region, side_a
+        self.agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
+        for k, player in enumerate(players):
+            player.reset(player_seed(seed, k))
+        options = {"region": region}
+        self.obs, self.infos = env.reset(seed=seed, options=options)
         order = (A, B) if side_a == 0 else (B, A)  # the players by agent
-        by_agent = tuple(players[k] for k in order)
-        recorder = ReplayRecorder(env, seed, options, tuple(names[k] for k in order), index)
-    shots, hits = [0, 0], [0, 0]
-    while env.agents:
-        actions = {agents[k]: players[k].act(obs[agents[k]]) for k in (A, B)}
-        obs, _, _, _, infos = env.step(actions)
-        if recorder is not None:
-            recorder.record(np.stack([actions[agent] for agent in AGENTS]), by_agent)
+        self._by_agent = tuple(players[k] for k in order)
+        self.recorder = None
+        if record_replay:
+            from league.replay import ReplayRecorder
+
+            self.recorder = ReplayRecorder(env, seed, options, tuple(self.names[k] for k in order), index)
+        self.shots, self.hits = [0, 0], [0, 0]
+
+    @property
+    def over(self) -> bool:
+        return not self.env.agents
+
+    def step(self) -> dict:
+        """One decision of both players; returns the actions by agent."""
+        env = self.env
+        actions = {self.agents[k]: self.players[k].act(self.obs[self.agents[k]]) for k in (A, B)}
+        self.obs, _, _, _, self.infos = env.step(actions)
+        if self.recorder is not None:
+            self.recorder.record(np.stack([actions[agent] for agent in AGENTS]), self._by_agent)
         for k in (A, B):
-            info = infos[agents[k]]
-            shots[k] += info["num_shots"]
-            hits[k] += int(info["hits"].sum())
-    winner_agent = infos[AGENTS[0]]["winner"]
-    winner = DRAW if winner_agent < 0 else (A if AGENTS[winner_agent] == agents[A] else B)
-    if recorder is not None:
-        recorder.finish(None if winner_agent < 0 else int(winner_agent)).save(replay)
-    return MatchRecord(index=index, seed=seed, region=region, players=names, side_a=side_a, winner=winner,
-                       length=env.core.step_count, shots=(shots[A], shots[B]), hits=(hits[A], hits[B]))
+            info = self.infos[self.agents[k]]
+            self.shots[k] += info["num_shots"]
+            self.hits[k] += int(info["hits"].sum())
+        return actions
+
+    @property
+    def winner(self) -> int:
+        """A, B or DRAW (a timeout, or both died at once), once the match is over."""
+        winner_agent = self.infos[AGENTS[0]]["winner"]
+        return DRAW if winner_agent < 0 else (A if AGENTS[winner_agent] == self.agents[A] else B)
+
+    def record(self) -> MatchRecord:
+        return MatchRecord(index=self.index, seed=self.seed, region=self.region, players=self.names,
+                           side_a=self.side_a, winner=self.winner, length=self.env.core.step_count,
+                           shots=(self.shots[A], self.shots[B]), hits=(self.hits[A], self.hits[B]))
+
+    def replay(self):
+        """The match's Replay so far (an unfinished one reads as a draw: its caller says otherwise)."""
+        winner_agent = int(self.infos[AGENTS[0]]["winner"])
+        return self.recorder.finish(None if winner_agent < 0 else winner_agent)

@@ -1,10 +1,12 @@
 """The league's memory: one SQLite database in the run directory.
 
-Tables: ``players`` (every learner, snapshot, behaviour tree and baseline,
-with its online rating), ``matches`` (who played whom, from which spawn slot,
-in which region, the result, length, frames trained at the time, seed, and
-whether it was a training or an evaluation match) and ``state`` (small
-key-value facts such as the curriculum's current level). A match of a player
+Tables: ``players`` (every learner, snapshot, behaviour tree, baseline and
+person, with its online rating), ``matches`` (who played whom, from which
+spawn slot, in which region, the result, length, frames trained at the time,
+seed, and whether it was a training or an evaluation match),
+``unfinished_matches`` (matches cut short, such as a person's browser that
+disconnected: kept with the reason, never scored, so never a loss) and
+``state`` (small key-value facts such as the curriculum's current level). A match of a player
 against itself (mirror self-play: ``player_a == player_b``) is kept in the
 history and moves no rating.
 
@@ -32,7 +34,7 @@ from typing import Any, Iterable
 
 from league.elo import DEFAULT_RATING, MatchResult, online_update, replay_online
 
-PLAYER_KINDS = ("learner", "snapshot", "bt", "random")
+PLAYER_KINDS = ("learner", "snapshot", "bt", "random", "human")  # human: a person (league.play), human:<name>
 MATCH_PURPOSES = ("train", "eval")
 PUBLISHED = "published"  # state key of the latest published version
 
@@ -63,6 +65,17 @@ CREATE TABLE IF NOT EXISTS matches (
 );
 CREATE INDEX IF NOT EXISTS matches_by_players ON matches(player_a, player_b);
 CREATE TABLE IF NOT EXISTS state (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS unfinished_matches (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    player_a TEXT NOT NULL REFERENCES players(name),
+    player_b TEXT NOT NULL REFERENCES players(name),
+    side_a INTEGER NOT NULL,
+    region INTEGER NOT NULL,
+    length INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    reason TEXT NOT NULL,
+    created REAL NOT NULL
+);
 """
 
 
@@ -102,6 +115,20 @@ class MatchRecord:
     def rated(self) -> bool:
         """False for a mirror match (a player against itself)."""
         return self.player_a != self.player_b
+
+
+@dataclass(frozen=True)
+class UnfinishedMatch:
+    """A match cut short (``LeagueStore.record_unfinished``): who, where, how far it got, and why."""
+
+    id: int
+    player_a: str
+    player_b: str
+    side_a: int
+    region: int
+    length: int  # decisions played before it stopped
+    seed: int
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -241,6 +268,28 @@ class LeagueStore:
         if last is not None:
             query = f"SELECT * FROM ({query} ORDER BY id DESC LIMIT {int(last)})"
         return [MatchRecord(*row) for row in self._db.execute(query + " ORDER BY id", params).fetchall()]
+
+    def record_unfinished(self, player_a: str, player_b: str, *, side_a: int, region: int, length: int, seed: int,
+                          reason: str) -> UnfinishedMatch:
+        """Keep a match that was cut short: no score, no rating moved, not among ``matches()``."""
+        for name in (player_a, player_b):
+            if self.player(name) is None:
+                raise ValueError(f"match names unknown player {name!r}; register it with add_player first")
+        with self._transaction():
+            cur = self._db.execute(
+                "INSERT INTO unfinished_matches (player_a, player_b, side_a, region, length, seed, reason, created) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (player_a, player_b, int(side_a), int(region), int(length), int(seed), str(reason), time.time()))
+        return self.unfinished_matches(last_id=cur.lastrowid)[-1]
+
+    def unfinished_matches(self, last_id: int | None = None) -> list[UnfinishedMatch]:
+        """The matches cut short, in the order kept (with ``last_id``, those of id <= it)."""
+        query = "SELECT id, player_a, player_b, side_a, region, length, seed, reason FROM unfinished_matches"
+        params = []
+        if last_id is not None:
+            query += " WHERE id <= ?"
+            params.append(int(last_id))
+        return [UnfinishedMatch(*row) for row in self._db.execute(query + " ORDER BY id", params).fetchall()]
 
     def replayed_ratings(self) -> dict[str, float]:
         """Every player's online rating recomputed from the match history in order: equal to the stored

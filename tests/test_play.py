@@ -1,0 +1,192 @@
+"""A person against the agent (league.play): the controls, the store's record, and the page in a real browser.
+
+The browser test runs ``python -m league.play`` on 127.0.0.1 and drives Debian's headless chromium through
+Selenium with tests/test_viewer.py's fixture; without chromium / chromedriver it skips."""
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from envs import spaces as sp
+from league.play import HumanPlayer, legal_action, main
+from league.replay import Replay
+from league.report import leaderboard, markdown, report
+from league.store import LeagueStore
+from test_viewer import CHROMEDRIVER, CHROMIUM, browser  # noqa: F401 (the browser fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--map-size", "200", "160", "--max-steps", "40", "--seed", "3", "--region", "0"]
+
+
+def all_legal() -> np.ndarray:
+    return np.ones(sp.MASK_SIZE, np.int8)
+
+
+def mask_out(masks: np.ndarray, head: str, value: str) -> np.ndarray:
+    h = sp.HEAD_INDEX[head]
+    masks[sp.HEAD_OFFSETS[h] + sp.value_index(head, value)] = 0
+    return masks
+
+
+def test_a_masked_choice_falls_back_to_a_legal_one_and_a_legal_one_is_kept():
+    wanted = sp.NOOP_ACTION.copy()
+    wanted[sp.H_MOVE_TYPE], wanted[sp.H_POSTURE], wanted[sp.H_SPECIAL], wanted[sp.H_FIRE] = (
+        sp.MOVE_SPRINT, sp.POSTURE_PRONE, sp.SPECIAL_RELOAD, 1)
+    assert (legal_action(wanted, all_legal()) == wanted).all()
+    masks = all_legal()
+    for head, value in (("move_type", "sprint"), ("posture", "prone"), ("special", "reload"), ("fire", "fire")):
+        mask_out(masks, head, value)
+    got = legal_action(wanted, masks)
+    assert got[sp.H_MOVE_TYPE] == sp.MOVE_RUN  # the nearest speed on the scale
+    assert got[sp.H_POSTURE] == sp.POSTURE_STAND and got[sp.H_SPECIAL] == sp.SPECIAL_NONE and got[sp.H_FIRE] == 0
+    for h, (offset, size) in enumerate(zip(sp.HEAD_OFFSETS, sp.HEAD_SIZES)):
+        assert masks[offset + got[h]], sp.HEAD_NAMES[h]
+
+
+def test_the_mouse_turn_is_spent_a_head_value_at_a_time_and_keys_map_to_the_heads():
+    human = HumanPlayer("tester")
+    human.control({"forward": 1, "left": 1, "sprint": True, "yaw": -27.0, "pitch": 0.3, "lean": 1,
+                   "posture": "crouch", "reload": True})
+    human.control({"forward": 1, "left": 1, "sprint": True, "lean": 1, "posture": "crouch"})  # reload still owed
+    first = human.act({"head_masks": all_legal()})
+    names = {name: sp.HEADS[h].values[v] for h, (name, v) in enumerate(zip(sp.HEAD_NAMES, first))}
+    assert names == {"fire": "hold", "gun_yaw": "yaw_-20", "gun_pitch": "pitch_+0.25", "move_type": "sprint",
+                     "path_type": "atomic", "motion": "dir_45", "posture": "crouch", "lean": "left",
+                     "special": "reload"}
+    second = human.act({"head_masks": all_legal()})
+    assert sp.GUN_YAW_DELTAS_DEG[second[sp.H_GUN_YAW]] == -5.0  # the 7 degrees left over, nearest value
+    assert second[sp.H_SPECIAL] == sp.SPECIAL_NONE  # a press reaches one decision
+    human.control({"fire": False})
+    human.control({"fire": True})
+    human.control({"fire": False})  # a click between two decisions
+    assert human.act({"head_masks": all_legal()})[sp.H_FIRE] == 1
+
+
+def test_human_players_are_rated_on_the_leaderboard_and_an_unfinished_match_is_never_a_loss(tmp_path):
+    with LeagueStore(tmp_path / "league.db") as store:
+        store.add_player("bt_easy", "bt", anchored_rating=800.0)
+        store.add_player("human:ada", "human")
+        store.record_match("human:ada", "bt_easy", 1.0, side_a=0, region=0, length=50, frames=0, seed=1,
+                           purpose="eval")
+        rating = store.player("human:ada").rating
+        kept = store.record_unfinished("human:ada", "bt_easy", side_a=0, region=1, length=12, seed=2,
+                                       reason="the browser disconnected")
+        assert store.player("human:ada").rating == rating and len(store.matches()) == 1
+        assert store.unfinished_matches() == [kept] and kept.length == 12
+        rows = leaderboard(store.players(), store.matches(), bootstrap=0)
+    human = next(r for r in rows if r.player.name == "human:ada")
+    assert (human.player.kind, human.wins, human.games) == ("human", 1, 1)
+    assert "| human:ada | human |" in markdown(rows)
+    assert any(r.player.name == "human:ada" for r in report(tmp_path, bootstrap=0))
+
+
+def test_an_unknown_opponent_and_a_port_in_use_each_get_a_clear_message(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as unknown:
+        main(["--opponent", "bt_nobody", "--port", "0"])
+    assert "unknown player 'bt_nobody'" in str(unknown.value)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(SystemExit) as in_use:
+            main(["--opponent", "random", "--port", str(port), *SMALL])
+    assert f"port {port} on 127.0.0.1 is already in use" in str(in_use.value)
+
+
+def start_server(run_dir: Path, max_steps: int) -> tuple[subprocess.Popen, str]:
+    args = [a if a != "40" else str(max_steps) for a in SMALL]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    server = subprocess.Popen([sys.executable, "-m", "league.play", "--opponent", "random", "--port", "0",
+                               "--league", str(run_dir), "--name", "tester", *args],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=run_dir)
+    deadline = time.time() + 60
+    for line in server.stdout:
+        found = re.search(r"open (http://127\.0\.0\.1:\d+/)", line)
+        if found:
+            return server, found.group(1)
+        assert time.time() < deadline, "the server never said where it listens"
+    raise AssertionError(f"the server stopped before listening (rc {server.wait()})")
+
+
+def stop_server(server: subprocess.Popen) -> str:
+    server.send_signal(signal.SIGINT)
+    out, _ = server.communicate(timeout=20)
+    return out
+
+
+def wait_for(browser, script: str, timeout: float) -> None:
+    deadline = time.time() + timeout
+    while not browser.execute_script(script):
+        assert time.time() < deadline, f"never: {script}"
+        time.sleep(0.05)
+
+
+needs_browser = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER),
+                                   reason="no chromium / chromedriver executable (apt-get install chromium "
+                                          "chromium-driver)")
+
+
+@needs_browser
+def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_the_store(tmp_path, browser):
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    server, url = start_server(tmp_path, max_steps=40)
+    try:
+        browser.get(url)
+        wait_for(browser, "return Boolean(window.play && window.play.ready)", 10)
+        assert "Space" in browser.find_element(By.ID, "keys").text  # the key map is on the page
+        browser.find_element(By.ID, "start").click()
+        view = browser.find_element(By.ID, "view")
+        ActionChains(browser).key_down("w").perform()
+        wait_for(browser, "return play.frames >= 5", 10)
+        for _ in range(3):
+            ActionChains(browser).click(view).perform()
+            time.sleep(0.25)
+        ActionChains(browser).key_up("w").perform()
+        wait_for(browser, "return play.ended", 10)  # 40 decisions at 10 a second
+        end = browser.execute_script("return play.end")
+        assert end["type"] == "end" and end["steps"] == 40
+        link = browser.find_element(By.ID, "replay-link").get_attribute("href")
+        browser.get(link)
+        wait_for(browser, "return Boolean(window.viewer && window.viewer.ready)", 20)
+    finally:
+        out = stop_server(server)
+    assert "stopped after 1 match(es)" in out, out
+    replay = Replay.load(end["replay_file"])
+    you = replay.meta["players"].index("human:tester")
+    x, y = replay.agents[:, you, replay.field("x")], replay.agents[:, you, replay.field("y")]
+    assert np.hypot(x[-1] - x[0], y[-1] - y[0]) > 1.0  # W moved the person's agent
+    assert (replay.actions[:, you, sp.H_FIRE] == 1).any() and (replay.shots[:, 1] == you).any()  # and it fired
+    with LeagueStore(tmp_path / "league.db") as store:
+        (match,) = store.matches()
+        assert (match.player_a, match.player_b, match.length) == ("human:tester", "random", 40)
+        assert store.player("human:tester").kind == "human"
+
+
+@needs_browser
+def test_a_browser_that_leaves_mid_match_leaves_an_unfinished_match_not_a_loss(tmp_path, browser):
+    server, url = start_server(tmp_path, max_steps=600)
+    try:
+        browser.get(url)
+        wait_for(browser, "return Boolean(window.play && window.play.ready)", 10)
+        browser.execute_script("document.getElementById('start').click()")
+        wait_for(browser, "return play.frames >= 5", 10)
+        browser.get("about:blank")
+        time.sleep(1.0)
+    finally:
+        out = stop_server(server)
+    assert "the browser disconnected" in out and "kept as unfinished (not rated)" in out, out
+    with LeagueStore(tmp_path / "league.db") as store:
+        assert store.matches() == []
+        (kept,) = store.unfinished_matches()
+        assert kept.player_a == "human:tester" and 0 < kept.length < 600
