@@ -168,36 +168,42 @@ class PlaySession:
         self.human = HumanPlayer(name)
         self.side, self.region, self.seed = side, region, seed
         run_dir = Path(league) if league is not None else DEFAULT_DIR
-        if league is not None and not run_dir.is_dir():
-            raise ValueError(f"--league {run_dir}: no such run directory")
+        if league is not None and not (run_dir / DB_NAME).is_file():
+            raise ValueError(f"--league {run_dir}: not a league run's directory (no {DB_NAME}); leave --league out "
+                             f"to play into your own store, {DEFAULT_DIR / DB_NAME}")
         self.store = LeagueStore(run_dir / DB_NAME)
         self.replays = run_dir / "play" if league is not None else run_dir / "replays"
         self.env = parallel_env(**env_overrides)
         self.opponent = self.make_opponent()
-        self.opponent_name = self._register_opponent()
+        self.opponent_name = self._register_opponent(in_run=league is not None)
         if self.store.player(self.human.name) is None:
             self.store.add_player(self.human.name, "human")
         self.played = 0
 
-    def _register_opponent(self) -> str:
-        """The opponent's name in the store, registered as the league registers its kind when new."""
+    def _register_opponent(self, in_run: bool) -> str:
+        """The opponent's name in the store. A run's store is the run's own (its matchmaking reads the players'
+        kinds), so there the opponent must be one of its players or an anchored BT level; a personal store
+        registers any opponent the first time it plays."""
         from league.elo import BT_ANCHORS
 
         store, spec = self.store, self.opponent_spec
-        if spec.startswith(("policy:", "onnx:")):
-            path = str(Path(spec.split(":", 1)[1].split("@")[0].removesuffix(":greedy")).resolve())
-            known = [p for p in store.players() if p.path == path]
-            if known:  # a snapshot of this run: rated as itself
-                return known[0].name
-            name = getattr(self.opponent, "name", spec)
-            if store.player(name) is None:
-                store.add_player(name, "snapshot", path=path)
-            return name
         name = getattr(self.opponent, "name", spec)
-        if name in BT_ANCHORS:
-            store.add_player(name, "bt", anchored_rating=BT_ANCHORS[name])
-        elif store.player(name) is None:
-            store.add_player(name, "random" if spec == "random" else "bt")
+        if spec.startswith(("policy:", "onnx:")):
+            path = str(Path(_greedy_free(spec.split(":", 1)[1]).split("@")[0]).resolve())
+            known = [p.name for p in store.players() if p.path == path]
+            if known:  # a snapshot of this run: rated as itself
+                return known[0]
+        elif name in BT_ANCHORS:
+            store.add_player(name, "bt", anchored_rating=BT_ANCHORS[name])  # as league runs register it
+            return name
+        if store.player(name) is not None:
+            return name
+        if in_run:
+            raise ValueError(f"--league {store.path.parent}: {spec} is not one of the run's players (its snapshots "
+                             f"under snapshots/, {', '.join(BT_ANCHORS)}); play it without --league, in your own "
+                             f"store {DEFAULT_DIR / 'league.db'}")
+        kind = "snapshot" if spec.startswith(("policy:", "onnx:")) else ("random" if spec == "random" else "bt")
+        store.add_player(name, kind, path=path if kind == "snapshot" else None)
         return name
 
     def new_match(self) -> Match:
@@ -239,7 +245,7 @@ class PlaySession:
         stem = f"{self.human.name.replace(':', '-')}_vs_{_file_safe(self.opponent_name)}_{match.seed}"
         npz = replay.save(self.replays / f"{stem}.npz")
         page = write_viewer(replay, self.env.arena_map, self.replays / f"{stem}.html")
-        return {"replay": f"/replays/{npz.name}", "viewer": f"/replays/{page.name}", "replay_file": str(npz)}
+        return {"replay": f"/replays/{npz.name}", "viewer": f"/replays/{page.name}", "replay_file": str(npz.resolve())}
 
     def page_config(self) -> dict:
         cfg = self.env.config
@@ -283,6 +289,12 @@ class PlaySession:
                 frame["shots"].append({"mine": a == me, "from": [float(shot[0]), float(shot[1])],
                                        "to": [float(shot[3]), float(shot[4])], "part": int(shot[6])})
         return frame
+
+
+def _greedy_free(spec: str) -> str:
+    from league.players import GREEDY_SUFFIX
+
+    return spec.removesuffix(GREEDY_SUFFIX)
 
 
 def _b64(data: bytes) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from envs import spaces as sp
-from league.play import HumanPlayer, legal_action, main
+from league.play import HumanPlayer, PlaySession, legal_action, main
 from league.replay import Replay
 from league.report import leaderboard, markdown, report
 from league.store import LeagueStore
@@ -93,6 +93,9 @@ def test_an_unknown_opponent_and_a_port_in_use_each_get_a_clear_message(tmp_path
     with pytest.raises(SystemExit) as unknown:
         main(["--opponent", "bt_nobody", "--port", "0"])
     assert "unknown player 'bt_nobody'" in str(unknown.value)
+    with pytest.raises(SystemExit) as not_a_run:
+        main(["--opponent", "random", "--league", str(tmp_path), "--port", "0"])
+    assert "not a league run's directory (no league.db)" in str(not_a_run.value)
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
@@ -102,12 +105,13 @@ def test_an_unknown_opponent_and_a_port_in_use_each_get_a_clear_message(tmp_path
     assert f"port {port} on 127.0.0.1 is already in use" in str(in_use.value)
 
 
-def start_server(run_dir: Path, max_steps: int) -> tuple[subprocess.Popen, str]:
+def start_server(workdir: Path, max_steps: int, *options: str) -> tuple[subprocess.Popen, str]:
+    """python -m league.play against random play on the small map, in workdir, on any free port."""
     args = [a if a != "40" else str(max_steps) for a in SMALL]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     server = subprocess.Popen([sys.executable, "-m", "league.play", "--opponent", "random", "--port", "0",
-                               "--league", str(run_dir), "--name", "tester", *args],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=run_dir)
+                               "--name", "tester", *args, *options],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=workdir)
     deadline = time.time() + 60
     for line in server.stdout:
         found = re.search(r"open (http://127\.0\.0\.1:\d+/)", line)
@@ -167,15 +171,18 @@ def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_th
     x, y = replay.agents[:, you, replay.field("x")], replay.agents[:, you, replay.field("y")]
     assert np.hypot(x[-1] - x[0], y[-1] - y[0]) > 1.0  # W moved the person's agent
     assert (replay.actions[:, you, sp.H_FIRE] == 1).any() and (replay.shots[:, 1] == you).any()  # and it fired
-    with LeagueStore(tmp_path / "league.db") as store:
+    with LeagueStore(tmp_path / "outputs" / "play" / "league.db") as store:  # the personal store
         (match,) = store.matches()
         assert (match.player_a, match.player_b, match.length) == ("human:tester", "random", 40)
         assert store.player("human:tester").kind == "human"
 
 
 @needs_browser
-def test_a_browser_that_leaves_mid_match_leaves_an_unfinished_match_not_a_loss(tmp_path, browser):
-    server, url = start_server(tmp_path, max_steps=600)
+def test_a_browser_that_leaves_mid_match_leaves_an_unfinished_match_not_a_loss_in_the_run_s_store(tmp_path,
+                                                                                                  browser):
+    with LeagueStore(tmp_path / "league.db") as store:  # a league run's store, with random play among its players
+        store.add_player("random", "random")
+    server, url = start_server(tmp_path, 600, "--league", str(tmp_path))
     try:
         browser.get(url)
         wait_for(browser, "return Boolean(window.play && window.play.ready)", 10)
@@ -189,4 +196,16 @@ def test_a_browser_that_leaves_mid_match_leaves_an_unfinished_match_not_a_loss(t
     with LeagueStore(tmp_path / "league.db") as store:
         assert store.matches() == []
         (kept,) = store.unfinished_matches()
-        assert kept.player_a == "human:tester" and 0 < kept.length < 600
+        assert (kept.player_a, kept.player_b) == ("human:tester", "random") and 0 < kept.length < 600
+        assert (tmp_path / "play" / f"human-tester_vs_random_{kept.seed}.npz").is_file()  # its replay kept too
+
+
+def test_a_run_s_store_takes_only_its_own_players_as_opponents(tmp_path):
+    with LeagueStore(tmp_path / "league.db") as store:
+        store.add_player("learner", "learner")
+    with pytest.raises(ValueError, match="random is not one of the run's players"):
+        PlaySession("random", league=tmp_path, map_size=(200.0, 160.0))
+    session = PlaySession("bt_easy", "ada", league=tmp_path, map_size=(200.0, 160.0))
+    assert session.opponent_name == "bt_easy" and session.store.player("bt_easy").anchored_rating == 800.0
+    assert session.store.player("human:ada").kind == "human"
+    session.store.close()
