@@ -47,6 +47,7 @@ from envs import spaces as sp
 from envs.sim import (S_ADS, S_ALIVE, S_HEALTH, S_LEAN, S_MAG, S_PITCH, S_POSTURE, S_RELOAD_LEFT, S_RESERVE,
                       S_VISIBLE, S_X, S_Y, S_YAW, S_Z, eye_position)
 from league.match import A, B, DRAW, Match
+from league.players import GREEDY_SUFFIX, make_player_factory
 
 PAGE = Path(__file__).with_name("play.html")
 HOST = "127.0.0.1"
@@ -89,8 +90,8 @@ class HumanPlayer:
         self.reset(None)
 
     def reset(self, seed: int | None) -> None:
-        self.held = {"forward": 0, "left": 0, "sprint": False, "walk": False, "fire": False, "posture": "stand",
-                     "lean": 0, "ads": False}
+        self.held = {"forward": 0, "left": 0, "sprint": False, "walk": False, "posture": "stand", "lean": 0,
+                     "ads": False}
         self.pressed = {"fire": False, "jump": False, "reload": False, "level": False}
         self.owed = [0.0, 0.0]  # yaw, pitch degrees the mouse asked for and the barrel has not turned yet
 
@@ -100,13 +101,12 @@ class HumanPlayer:
         held["forward"] = int(np.sign(_number(message.get("forward"))))
         held["left"] = int(np.sign(_number(message.get("left"))))
         held["lean"] = int(np.sign(_number(message.get("lean"))))  # 1 left, -1 right, as "left" moves
-        for key in ("sprint", "walk", "fire", "ads"):
+        for key in ("sprint", "walk", "ads"):
             held[key] = bool(message.get(key))
         if message.get("posture") in ("stand", "crouch", "prone"):
             held["posture"] = message["posture"]
-        for key in self.pressed:
+        for key in self.pressed:  # fire: the trigger was down at some moment since the page's last message
             self.pressed[key] |= bool(message.get(key))
-        self.pressed["fire"] |= held["fire"]
         for i, key in enumerate(("yaw", "pitch")):
             self.owed[i] = float(np.clip(self.owed[i] + _number(message.get(key)), -self.MAX_OWED_DEG,
                                          self.MAX_OWED_DEG))
@@ -153,7 +153,6 @@ class PlaySession:
     def __init__(self, opponent: str, name: str = "player", side: int = 0, region: int | None = None,
                  seed: int | None = None, league: str | Path | None = None, **env_overrides):
         from envs import parallel_env
-        from league.players import make_player_factory
         from league.report import DB_NAME
         from league.store import LeagueStore
 
@@ -164,7 +163,7 @@ class PlaySession:
         if region is not None and region not in range(8):
             raise ValueError(f"--region {region!r}: expected a spawn region 0-7")
         self.opponent_spec = opponent
-        self.make_opponent = make_player_factory(opponent)  # ValueError naming the known players
+        make_opponent = make_player_factory(opponent)  # a ValueError naming the known players
         self.human = HumanPlayer(name)
         self.side, self.region, self.seed = side, region, seed
         run_dir = Path(league) if league is not None else DEFAULT_DIR
@@ -174,7 +173,7 @@ class PlaySession:
         self.store = LeagueStore(run_dir / DB_NAME)
         self.replays = run_dir / "play" if league is not None else run_dir / "replays"
         self.env = parallel_env(**env_overrides)
-        self.opponent = self.make_opponent()
+        self.opponent = make_opponent()
         self.opponent_name = self._register_opponent(in_run=league is not None)
         if self.store.player(self.human.name) is None:
             self.store.add_player(self.human.name, "human")
@@ -189,7 +188,7 @@ class PlaySession:
         store, spec = self.store, self.opponent_spec
         name = getattr(self.opponent, "name", spec)
         if spec.startswith(("policy:", "onnx:")):
-            path = str(Path(_greedy_free(spec.split(":", 1)[1]).split("@")[0]).resolve())
+            path = str(Path(spec.split(":", 1)[1].removesuffix(GREEDY_SUFFIX).split("@")[0]).resolve())
             known = [p.name for p in store.players() if p.path == path]
             if known:  # a snapshot of this run: rated as itself
                 return known[0]
@@ -207,8 +206,7 @@ class PlaySession:
         return name
 
     def new_match(self) -> Match:
-        seed = self.seed if self.seed is not None else int(time.time() * 1000) % 2 ** 31
-        seed += self.played if self.seed is not None else 0
+        seed = self.seed + self.played if self.seed is not None else int(time.time() * 1000) % 2 ** 31
         region = self.region if self.region is not None else int(np.random.default_rng(seed).integers(8))
         # the person is player A of the Match; side_a puts them on player_<side>
         return Match(self.env, (self.human, self.opponent), (self.human.name, self.opponent_name), self.played,
@@ -242,7 +240,8 @@ class PlaySession:
     def _save(self, match: Match, replay) -> dict:
         from league.viewer import write_viewer
 
-        stem = f"{self.human.name.replace(':', '-')}_vs_{_file_safe(self.opponent_name)}_{match.seed}"
+        when = time.strftime("%Y%m%d-%H%M%S")
+        stem = f"{_file_safe(self.human.name)}_vs_{_file_safe(self.opponent_name)}_{when}_seed{match.seed}"
         npz = replay.save(self.replays / f"{stem}.npz")
         page = write_viewer(replay, self.env.arena_map, self.replays / f"{stem}.html")
         return {"replay": f"/replays/{npz.name}", "viewer": f"/replays/{page.name}", "replay_file": str(npz.resolve())}
@@ -254,7 +253,7 @@ class PlaySession:
                 "map_size": [self.env.arena_map.width, self.env.arena_map.height],
                 "fov_deg": cfg.view_fov_deg, "vfov_deg": cfg.depth_vfov_deg, "depth_shape": list(sp.DEPTH_SHAPE),
                 "max_health": float(cfg.combatant.max_health), "mouse_deg_per_pixel": MOUSE_DEG_PER_PIXEL,
-                "postures": ["stand", "crouch", "prone"], "heads": [list(h.values) for h in sp.HEADS]}
+                "postures": ["stand", "crouch", "prone"]}
 
     def frame(self, match: Match, action: np.ndarray | None) -> dict:
         """What the page draws after a decision: the person's depth image, HUD, minimap marks and shots."""
@@ -291,12 +290,6 @@ class PlaySession:
         return frame
 
 
-def _greedy_free(spec: str) -> str:
-    from league.players import GREEDY_SUFFIX
-
-    return spec.removesuffix(GREEDY_SUFFIX)
-
-
 def _b64(data: bytes) -> str:
     import base64
 
@@ -313,6 +306,7 @@ class PlayServer:
     def __init__(self, session: PlaySession):
         self.session = session
         self.busy = False
+        self.stopping = False  # set when the server shuts down: a match then cut short was cut by it
         self.map_png = _map_png(session.env.arena_map)
 
     def http(self, connection, request):
@@ -340,8 +334,8 @@ class PlayServer:
         from websockets.exceptions import ConnectionClosed
 
         if self.busy:
-            await websocket.send(json.dumps({"type": "busy", "message": "a match is being played in another "
-                                                                        "page; close it or wait"}))
+            await websocket.send(json.dumps({"type": "busy", "message": "another page is playing on this server "
+                                                                        "(one match at a time); close it first"}))
             return
         self.busy = True
         session, human = self.session, self.session.human
@@ -366,10 +360,11 @@ class PlayServer:
             if clock is not None:
                 clock.cancel()  # between two decisions: the clock only ever waits in its sleep
             if match is not None and not match.over:
-                summary = session.cut_short(match, "the browser disconnected")
-                print(f"play: the browser disconnected {session.env.core.step_count / session.env.config.decision_hz:.1f} s "
-                      f"into the match; kept as unfinished (not rated) in {session.store.path}, replay "
-                      f"{summary['replay_file']}", flush=True)
+                reason = "the server stopped" if self.stopping else "the browser disconnected"
+                summary = session.cut_short(match, reason)
+                seconds = session.env.core.step_count / session.env.config.decision_hz
+                print(f"play: {reason} {seconds:.1f} s into the match; kept as unfinished (not rated) in "
+                      f"{session.store.path}, replay {summary['replay_file']}", flush=True)
 
     async def _run(self, websocket, match: Match) -> None:
         """The match's clock: one decision every 1 / decision_hz seconds; a late tick is not made up."""
@@ -411,11 +406,10 @@ def _map_png(arena_map) -> bytes:
     return buffer.getvalue()
 
 
-async def serve(session: PlaySession, port: int, ready=None) -> None:
+async def serve(server: PlayServer, port: int, ready=None) -> None:
     """Serve until cancelled (Ctrl-C); ``ready(url)`` once listening."""
     from websockets.asyncio.server import serve as ws_serve
 
-    server = PlayServer(session)
     async with ws_serve(server.play, HOST, port, process_request=server.http, max_size=2 ** 16) as listening:
         url = f"http://{HOST}:{listening.sockets[0].getsockname()[1]}/"
         if ready is not None:
@@ -455,10 +449,16 @@ def main(argv: list[str] | None = None) -> None:
         print(f"play: {session.human.name} (player_{args.side}) against {session.opponent_name}: open {url} in a "
               f"browser; matches go to {session.store.path}; Ctrl-C stops", flush=True)
 
+    server = PlayServer(session)
     loop = asyncio.new_event_loop()
-    task = loop.create_task(serve(session, args.port, ready))
+    task = loop.create_task(serve(server, args.port, ready))
+
+    def stop() -> None:
+        server.stopping = True  # before the connections close: a match they cut short was cut by the server
+        task.cancel()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, task.cancel)
+        loop.add_signal_handler(sig, stop)
     try:
         loop.run_until_complete(task)
     except asyncio.CancelledError:

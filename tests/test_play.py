@@ -65,9 +65,10 @@ def test_the_mouse_turn_is_spent_a_head_value_at_a_time_and_keys_map_to_the_head
     assert sp.GUN_YAW_DELTAS_DEG[second[sp.H_GUN_YAW]] == -5.0  # the 7 degrees left over, nearest value
     assert second[sp.H_SPECIAL] == sp.SPECIAL_NONE  # a press reaches one decision
     human.control({"fire": False})
-    human.control({"fire": True})
-    human.control({"fire": False})  # a click between two decisions
+    human.control({"fire": True})  # a click between two messages' worth of decisions
+    human.control({"fire": False})
     assert human.act({"head_masks": all_legal()})[sp.H_FIRE] == 1
+    assert human.act({"head_masks": all_legal()})[sp.H_FIRE] == 0
 
 
 def test_human_players_are_rated_on_the_leaderboard_and_an_unfinished_match_is_never_a_loss(tmp_path):
@@ -153,9 +154,10 @@ def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_th
         view = browser.find_element(By.ID, "view")
         ActionChains(browser).key_down("w").perform()
         wait_for(browser, "return play.frames >= 5", 10)
-        for _ in range(3):
-            ActionChains(browser).click(view).perform()
-            time.sleep(0.25)
+        ActionChains(browser).click(view).perform()
+        ActionChains(browser).click_and_hold(view).perform()  # the trigger held: a burst
+        time.sleep(0.6)
+        ActionChains(browser).release(view).perform()
         ActionChains(browser).key_up("w").perform()
         wait_for(browser, "return play.ended", 10)  # 40 decisions at 10 a second
         end = browser.execute_script("return play.end")
@@ -170,7 +172,8 @@ def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_th
     you = replay.meta["players"].index("human:tester")
     x, y = replay.agents[:, you, replay.field("x")], replay.agents[:, you, replay.field("y")]
     assert np.hypot(x[-1] - x[0], y[-1] - y[0]) > 1.0  # W moved the person's agent
-    assert (replay.actions[:, you, sp.H_FIRE] == 1).any() and (replay.shots[:, 1] == you).any()  # and it fired
+    fired = replay.actions[:, you, sp.H_FIRE] == 1
+    assert fired.sum() >= 3 and (replay.shots[:, 1] == you).sum() >= 3  # and it fired, the held trigger a burst
     with LeagueStore(tmp_path / "outputs" / "play" / "league.db") as store:  # the personal store
         (match,) = store.matches()
         assert (match.player_a, match.player_b, match.length) == ("human:tester", "random", 40)
@@ -197,7 +200,7 @@ def test_a_browser_that_leaves_mid_match_leaves_an_unfinished_match_not_a_loss_i
         assert store.matches() == []
         (kept,) = store.unfinished_matches()
         assert (kept.player_a, kept.player_b) == ("human:tester", "random") and 0 < kept.length < 600
-        assert (tmp_path / "play" / f"human-tester_vs_random_{kept.seed}.npz").is_file()  # its replay kept too
+        assert len(list((tmp_path / "play").glob(f"human-tester_vs_random_*_seed{kept.seed}.npz"))) == 1  # its replay
 
 
 def test_a_run_s_store_takes_only_its_own_players_as_opponents(tmp_path):
