@@ -410,7 +410,10 @@ async def serve(server: PlayServer, port: int, ready=None) -> None:
     """Serve until cancelled (Ctrl-C); ``ready(url)`` once listening."""
     from websockets.asyncio.server import serve as ws_serve
 
-    async with ws_serve(server.play, HOST, port, process_request=server.http, max_size=2 ** 16) as listening:
+    # Short timeouts, on the loopback: shutting down waits for every open socket, and a browser keeps spare
+    # ones it opened ahead (that never send a request) and may not answer the closing handshake.
+    async with ws_serve(server.play, HOST, port, process_request=server.http, max_size=2 ** 16,
+                        open_timeout=2.0, close_timeout=1.0) as listening:
         url = f"http://{HOST}:{listening.sockets[0].getsockname()[1]}/"
         if ready is not None:
             ready(url)

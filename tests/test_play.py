@@ -23,7 +23,8 @@ from league.store import LeagueStore
 from test_viewer import CHROMEDRIVER, CHROMIUM, browser  # noqa: F401 (the browser fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--map-size", "200", "160", "--max-steps", "40", "--seed", "3", "--region", "0"]
+# the small map; seed 4 spawns the two 72 m apart in region 0, so the match usually runs to its 40 decisions
+SMALL = ["--map-size", "200", "160", "--max-steps", "40", "--seed", "4", "--region", "0"]
 
 
 def all_legal() -> np.ndarray:
@@ -159,9 +160,9 @@ def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_th
         time.sleep(0.6)
         ActionChains(browser).release(view).perform()
         ActionChains(browser).key_up("w").perform()
-        wait_for(browser, "return play.ended", 10)  # 40 decisions at 10 a second
+        wait_for(browser, "return play.ended", 10)  # at most 40 decisions at 10 a second
         end = browser.execute_script("return play.end")
-        assert end["type"] == "end" and end["steps"] == 40
+        assert end["type"] == "end" and 0 < end["steps"] <= 40
         link = browser.find_element(By.ID, "replay-link").get_attribute("href")
         browser.get(link)
         wait_for(browser, "return Boolean(window.viewer && window.viewer.ready)", 20)
@@ -176,7 +177,7 @@ def test_a_person_in_the_browser_moves_and_fires_and_the_finished_match_is_in_th
     assert fired.sum() >= 3 and (replay.shots[:, 1] == you).sum() >= 3  # and it fired, the held trigger a burst
     with LeagueStore(tmp_path / "outputs" / "play" / "league.db") as store:  # the personal store
         (match,) = store.matches()
-        assert (match.player_a, match.player_b, match.length) == ("human:tester", "random", 40)
+        assert (match.player_a, match.player_b, match.length) == ("human:tester", "random", end["steps"])
         assert store.player("human:tester").kind == "human"
 
 
