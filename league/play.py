@@ -42,6 +42,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from websockets.asyncio.server import serve as ws_serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Response
 
 from envs import spaces as sp
 from envs.sim import (S_ADS, S_ALIVE, S_HEALTH, S_LEAN, S_MAG, S_PITCH, S_POSTURE, S_RELOAD_LEFT, S_RESERVE,
@@ -311,28 +315,23 @@ class PlayServer:
 
     def http(self, connection, request):
         """Plain HTTP requests (everything but the /play websocket), answered from the handshake hook."""
-        from websockets.datastructures import Headers
-        from websockets.http11 import Response
-
         path = request.path.split("?", 1)[0]
         if path == "/play":
             return None  # the websocket handshake goes on
         if path == "/":
             body = PAGE.read_text().replace("__CONFIG_JSON__", json.dumps(self.session.page_config()))
-            return _response(http.HTTPStatus.OK, "text/html; charset=utf-8", body.encode(), Headers, Response)
+            return _response(http.HTTPStatus.OK, "text/html; charset=utf-8", body.encode())
         if path == "/map.png":
-            return _response(http.HTTPStatus.OK, "image/png", self.map_png, Headers, Response)
+            return _response(http.HTTPStatus.OK, "image/png", self.map_png)
         name = path.removeprefix("/replays/")
         file = self.session.replays / name
         if name != path and REPLAY_FILE.match(name) and file.is_file():
             kind = "text/html; charset=utf-8" if file.suffix == ".html" else "application/octet-stream"
-            return _response(http.HTTPStatus.OK, kind, file.read_bytes(), Headers, Response)
+            return _response(http.HTTPStatus.OK, kind, file.read_bytes())
         return connection.respond(http.HTTPStatus.NOT_FOUND, f"{path}: not here\n")
 
     async def play(self, websocket) -> None:
         """One connection: wait for start, then a match at the arena's rate until it ends or the page goes."""
-        from websockets.exceptions import ConnectionClosed
-
         if self.busy:
             await websocket.send(json.dumps({"type": "busy", "message": "another page is playing on this server "
                                                                         "(one match at a time); close it first"}))
@@ -342,7 +341,12 @@ class PlayServer:
         match, clock = None, None
         try:
             async for text in websocket:
-                message = json.loads(text)
+                try:
+                    message = json.loads(text)
+                except ValueError:
+                    continue  # not from the page: nothing to act on
+                if not isinstance(message, dict):
+                    continue
                 if message.get("type") == "start" and match is None:
                     match = session.new_match()
                     await websocket.send(json.dumps({"type": "start", "seed": match.seed, "region": match.region}))
@@ -368,8 +372,6 @@ class PlayServer:
 
     async def _run(self, websocket, match: Match) -> None:
         """The match's clock: one decision every 1 / decision_hz seconds; a late tick is not made up."""
-        from websockets.exceptions import ConnectionClosed
-
         session = self.session
         period = 1.0 / session.env.config.decision_hz
         loop = asyncio.get_running_loop()
@@ -390,7 +392,7 @@ class PlayServer:
             pass
 
 
-def _response(status, content_type: str, body: bytes, Headers, Response):
+def _response(status: http.HTTPStatus, content_type: str, body: bytes) -> Response:
     headers = Headers([("Content-Type", content_type), ("Content-Length", str(len(body))),
                        ("Cache-Control", "no-store"), ("Connection", "close")])
     return Response(status.value, status.phrase, headers, body)
@@ -408,8 +410,6 @@ def _map_png(arena_map) -> bytes:
 
 async def serve(server: PlayServer, port: int, ready=None) -> None:
     """Serve until cancelled (Ctrl-C); ``ready(url)`` once listening."""
-    from websockets.asyncio.server import serve as ws_serve
-
     # Short timeouts, on the loopback: shutting down waits for every open socket, and a browser keeps spare
     # ones it opened ahead (that never send a request) and may not answer the closing handshake.
     async with ws_serve(server.play, HOST, port, process_request=server.http, max_size=2 ** 16,
