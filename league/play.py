@@ -72,7 +72,10 @@ def legal_action(wanted: np.ndarray, head_masks: np.ndarray) -> np.ndarray:
         if out[h] in legal or len(legal) == 0:
             continue
         if h in _ORDERED_HEADS:
-            out[h] = legal[np.argmin(np.abs(legal - out[h]))]
+            # the pitch head's last value, level, is no step on its scale
+            scale = legal[legal < sp.PITCH_LEVEL] if h == sp.H_GUN_PITCH else legal
+            scale = scale if len(scale) else legal
+            out[h] = scale[np.argmin(np.abs(scale - out[h]))]
         else:
             out[h] = sp.NOOP_ACTION[h] if sp.NOOP_ACTION[h] in legal else legal[0]
     return out
@@ -133,11 +136,12 @@ class HumanPlayer:
         wanted[sp.H_SPECIAL] = (sp.SPECIAL_RELOAD if pressed["reload"] else
                                 sp.SPECIAL_ADS if held["ads"] else sp.SPECIAL_NONE)
         action = legal_action(wanted, observation["head_masks"])
-        self.owed[0] -= sp.GUN_YAW_DELTAS_DEG[action[sp.H_GUN_YAW]]
-        if action[sp.H_GUN_PITCH] == sp.PITCH_LEVEL:
-            self.owed[1] = 0.0
-        else:
-            self.owed[1] -= sp.GUN_PITCH_DELTAS_DEG[action[sp.H_GUN_PITCH]]
+        for i, (head, deltas) in enumerate(((sp.H_GUN_YAW, sp.GUN_YAW_DELTAS_DEG),
+                                            (sp.H_GUN_PITCH, sp.GUN_PITCH_DELTAS_DEG))):
+            if action[head] != wanted[head] or action[head] == sp.PITCH_LEVEL:
+                self.owed[i] = 0.0  # a turn the arena refused (the pitch limit, a prone body) is dropped, not kept
+            else:
+                self.owed[i] -= deltas[action[head]]
         self.pressed = dict.fromkeys(pressed, False)
         return action
 

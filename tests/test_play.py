@@ -65,6 +65,12 @@ def test_the_mouse_turn_is_spent_a_head_value_at_a_time_and_keys_map_to_the_head
     second = human.act({"head_masks": all_legal()})
     assert sp.GUN_YAW_DELTAS_DEG[second[sp.H_GUN_YAW]] == -5.0  # the 7 degrees left over, nearest value
     assert second[sp.H_SPECIAL] == sp.SPECIAL_NONE  # a press reaches one decision
+    human.control({"pitch": 20.0})
+    at_the_limit = all_legal()
+    for value in sp.HEADS[sp.H_GUN_PITCH].values[4:7]:  # every upward change masked
+        mask_out(at_the_limit, "gun_pitch", value)
+    assert human.act({"head_masks": at_the_limit})[sp.H_GUN_PITCH] == sp.GUN_PITCH_DELTAS_DEG.index(0.0)
+    assert human.owed[1] == 0.0  # the refused turn is not kept for later
     human.control({"fire": False})
     human.control({"fire": True})  # a click between two messages' worth of decisions
     human.control({"fire": False})
