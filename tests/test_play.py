@@ -219,3 +219,43 @@ def test_a_run_s_store_takes_only_its_own_players_as_opponents(tmp_path):
     assert session.opponent_name == "bt_easy" and session.store.player("bt_easy").anchored_rating == 800.0
     assert session.store.player("human:ada").kind == "human"
     session.store.close()
+
+
+def test_a_session_plays_the_person_on_side_1_and_records_the_match_from_their_side(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    session = PlaySession("random", "bo", side=1, region=2, seed=4, map_size=(200.0, 160.0), max_steps=20)
+    match = session.new_match()
+    assert match.agents[0] == "player_1" and match.region == 2
+    start = session.frame(match, None)["me"]
+    session.human.control({"forward": 1})
+    while not match.over:
+        match.step()
+    moved = session.frame(match, None)["me"]
+    assert (moved["x"], moved["y"]) != (start["x"], start["y"])
+    summary = session.finish(match)
+    (stored,) = session.store.matches()
+    assert (stored.player_a, stored.side_a, stored.region, stored.length) == ("human:bo", 1, 2, summary["steps"])
+    replay = Replay.load(summary["replay_file"])
+    assert replay.meta["players"] == ["random", "human:bo"]  # by agent: the person on player_1
+    session.store.close()
+
+
+def test_the_server_plays_a_match_over_its_websocket_without_a_browser(tmp_path):
+    import json
+
+    from websockets.sync.client import connect
+
+    server, url = start_server(tmp_path, max_steps=15)
+    try:
+        with connect(url.replace("http://", "ws://") + "play", open_timeout=10) as socket_:
+            socket_.send(json.dumps({"type": "start"}))
+            frames, message = 0, {}
+            while message.get("type") not in ("end", "unfinished"):
+                message = json.loads(socket_.recv(timeout=10))
+                if message["type"] == "frame":
+                    frames += 1
+                    socket_.send(json.dumps({"type": "controls", "forward": 1, "fire": True}))
+    finally:
+        out = stop_server(server)
+    assert message["type"] == "end" and frames == message["steps"] + 1, out  # the frame after the reset, then one a step
+    assert message["viewer"].startswith("/replays/") and "stopped after 1 match(es)" in out
