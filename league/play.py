@@ -194,23 +194,25 @@ class PlaySession:
         from league.elo import BT_ANCHORS
 
         store, spec = self.store, self.opponent_spec
-        name = getattr(self.opponent, "name", spec)
+        name, path = getattr(self.opponent, "name", spec), None
         if spec.startswith(("policy:", "onnx:")):
             path = str(Path(spec.split(":", 1)[1].removesuffix(GREEDY_SUFFIX).split("@")[0]).resolve())
             known = [p.name for p in store.players() if p.path == path]
-            if known:  # a snapshot of this run: rated as itself
+            if known:  # a snapshot of this run, or a file played before: rated as itself
                 return known[0]
+            if store.player(name) is not None:  # another file of the same name: this one goes by its path
+                name = f"{spec.split(':', 1)[0]}:{path}"
         elif name in BT_ANCHORS:
             store.add_player(name, "bt", anchored_rating=BT_ANCHORS[name])  # as league runs register it
             return name
-        if store.player(name) is not None:
+        elif store.player(name) is not None:
             return name
         if in_run:
             raise ValueError(f"--league {store.path.parent}: {spec} is not one of the run's players (its snapshots "
                              f"under snapshots/, {', '.join(BT_ANCHORS)}); play it without --league, in your own "
                              f"store {DEFAULT_DIR / 'league.db'}")
-        kind = "snapshot" if spec.startswith(("policy:", "onnx:")) else ("random" if spec == "random" else "bt")
-        store.add_player(name, kind, path=path if kind == "snapshot" else None)
+        kind = "snapshot" if path is not None else ("random" if spec == "random" else "bt")
+        store.add_player(name, kind, path=path)
         return name
 
     def new_match(self) -> Match:

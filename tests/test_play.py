@@ -259,3 +259,21 @@ def test_the_server_plays_a_match_over_its_websocket_without_a_browser(tmp_path)
         out = stop_server(server)
     assert message["type"] == "end" and frames == message["steps"] + 1, out  # the frame after the reset, then one a step
     assert message["viewer"].startswith("/replays/") and "stopped after 1 match(es)" in out
+
+
+def test_two_weights_files_of_one_name_are_two_players_in_a_personal_store(tmp_path, monkeypatch):
+    import types
+
+    import league.play
+
+    monkeypatch.chdir(tmp_path)
+    # the naming alone: a stand-in for the policy player, named as PolicyPlayer names it (by the file's name)
+    monkeypatch.setattr(league.play, "make_player_factory",
+                        lambda spec: lambda: types.SimpleNamespace(name=f"snapshot:{Path(spec).name}"))
+    names = []
+    for run in ("a", "b", "a"):
+        session = PlaySession(f"policy:{run}/snap-1.pt@small", "ada", map_size=(200.0, 160.0))
+        names.append(session.opponent_name)
+        session.store.close()
+    assert names[0] == names[2] == "snapshot:snap-1.pt@small"
+    assert names[1] == f"policy:{tmp_path / 'b' / 'snap-1.pt'}"
