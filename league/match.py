@@ -14,6 +14,10 @@ reset at every match with seeds drawn from the match's seed, so the results
 are a pure function of the factories, seeds, regions and arena config.
 ``replays=DIR`` saves every match's replay there (``league.replay``,
 ``docs/replays.md``) as ``match_<index>_seed_<seed>.npz``.
+
+``Match`` is one match a decision at a time: ``play_matches`` plays each
+through at once, ``league.play`` one decision every tenth of a second with a
+person as one of the players.
 """
 
 from __future__ import annotations
