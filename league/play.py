@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> None:
                         help=f"record matches in RUN_DIR/league.db (default {DEFAULT_DIR}/league.db)")
     parser.add_argument("--name", default=None, help="you are human:<name> on the leaderboard (default: your "
                                                      "login name)")
-    parser.add_argument("--port", type=int, default=8017, help="port on 127.0.0.1 (0: any free one)")
+    parser.add_argument("--port", type=int, default=8017, help="port on 127.0.0.1 (default 8017; 0: any free one)")
     parser.add_argument("--map-size", type=float, nargs=2, default=None, metavar=("W", "H"), help="default 1000 400")
     parser.add_argument("--max-steps", type=int, default=None, help="decisions before a draw (10 a second)")
     args = parser.parse_args(argv)
