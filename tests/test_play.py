@@ -18,7 +18,7 @@ import pytest
 from envs import spaces as sp
 from league.play import HumanPlayer, PlaySession, legal_action, main
 from league.replay import Replay
-from league.report import leaderboard, markdown, report
+from league.report import board, markdown, report
 from league.store import LeagueStore
 from test_viewer import CHROMEDRIVER, CHROMIUM, browser  # noqa: F401 (the browser fixture)
 
@@ -89,10 +89,10 @@ def test_human_players_are_rated_on_the_leaderboard_and_an_unfinished_match_is_n
                                        reason="the browser disconnected")
         assert store.player("human:ada").rating == rating and len(store.matches()) == 1
         assert store.unfinished_matches() == [kept] and kept.length == 12
-        rows = leaderboard(store.players(), store.matches(), bootstrap=0)
-    human = next(r for r in rows if r.player.name == "human:ada")
+        b = board(store.players(), store.matches(), bootstrap=0, min_games=1)
+    human = next(r for r in b.rows if r.player.name == "human:ada")
     assert (human.player.kind, human.wins, human.games) == ("human", 1, 1)
-    assert "| human:ada | human |" in markdown(rows)
+    assert "| human:ada | human |" in markdown(b, min_games=1)
     assert any(r.player.name == "human:ada" for r in report(tmp_path, bootstrap=0))
 
 
