@@ -71,7 +71,7 @@ def test_the_selfplay_league_plays_snapshots_and_bt_levels_in_several_regions(tm
     assert {(m.player_a, m.player_b) for m in snapshot_rounds} == {
         (p.name, bt) for p in snapshots for bt in BT_ANCHORS}  # every snapshot played every level
     assert all(m.player_a == "learner" and m.version is not None for m in matches)
-    assert [m.version for m in matches] == sorted(m.version for m in matches)
+    assert all(_acted_by_recent_weights(m) for m in matches)
     against = {players[m.player_b].kind for m in matches}
     assert against == {"learner", "snapshot", "bt"}  # the learner: mirror matches, recorded and unrated
     assert len({m.region for m in matches}) > 1
@@ -184,7 +184,14 @@ def _assert_one_history(run_dir: Path, updates: int = 20) -> None:
     assert all(m.version >= taken[m.player_b][5]["version"] for m in train if m.player_b in taken)
     state, _ = load_latest(run_dir / "checkpoints")
     assert state["counters"]["updates"] == updates and state["counters"]["matches"] == len(train)
-    assert [m.version for m in train] == sorted(m.version for m in train)
+    assert all(_acted_by_recent_weights(m) for m in train)
+
+
+def _acted_by_recent_weights(m) -> bool:
+    """A training match recorded after update U (at 256 U frames) was played by the weights of an update
+    before U, at most a couple old (a worker may start a batch before the newest weights reach it)."""
+    recorded = m.frames // 256
+    return recorded - 3 <= m.version <= recorded - 1
 
 
 @pytest.mark.slow
