@@ -366,8 +366,8 @@ class LeagueStore:
     def cut_back(self, mark: Published) -> tuple[list[MatchRecord], list[PlayerRecord]]:
         """Back to ``mark``, in one transaction: the matches, players and published versions written after
         it are deleted, it is the latest version again, the state it published (the curriculum's stage) is
-        restored and the online ratings are the replay of the history left. Returns (matches, players) deleted, for the caller to log and to remove the
-        deleted snapshots' files."""
+        restored and the online ratings are the replay of the history left. Returns the (matches, players)
+        deleted, for the caller to log and to remove the deleted snapshots' files."""
         matches = self.matches(where="id > ?", args=(mark.matches,))
         players = [p for p in self.players() if self.player_id(p.name) > mark.players]
         with self._transaction():
