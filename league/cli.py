@@ -173,6 +173,7 @@ def next_commands(run_dir: Path, extension: str | None, again: Iterable[str] = (
         t = shown_path(trained)
         lines.append(f"  python -m league.evaluate policy:{t} --opponent bt_easy   # its newest weights, 100 matches")
         lines.append(f"  python -m league.evaluate {t} --matches 16 --plot {t}/curve.png   # every checkpoint")
+        lines.append(f"  python -m league.watch policy:{t} --opponent bt_easy --out {t}/match.mp4   # see it fight")
     if (Path(run_dir) / "league.db").is_file():
         lines.append(f"  python -m league.report {run}   # the league's Elo leaderboard")
     if (Path(run_dir) / "checkpoints").is_dir():

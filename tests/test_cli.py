@@ -98,6 +98,7 @@ def test_a_finished_run_ends_with_its_directory_and_the_next_commands(trained_ru
     closing = output[output.index("done: 768 frames, 3 updates"):]
     for line in (f"run directory: {run_dir}", f"tensorboard --logdir {run_dir}",
                  f"python -m league.evaluate policy:{run_dir} --opponent bt_easy",
+                 f"python -m league.watch policy:{run_dir} --opponent bt_easy --out {run_dir}/match.mp4",
                  f"python -m league.export {run_dir} --out policy.onnx",
                  f"python -m league.run resume={run_dir} collector.total_frames=1536",
                  f"python -m league.run +experiment=smoke model=small collector.workers=0 collector.total_frames=768 "
