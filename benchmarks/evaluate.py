@@ -1,0 +1,68 @@
+"""Evaluation speed: match-steps/s of a policy against bt_easy on the default map, one core.
+
+A match-step is one decision of both combatants. Two paths are timed:
+
+- ``league.evaluate``'s, one match at a time through ``league.match.play_matches``
+  (a ``policy:`` player, its network run once per decision);
+- the curriculum's evaluation rounds', ``league.manager.evaluation_matches``:
+  ``--lanes`` matches side by side in TorchRL's ``MatchEnv``, the network run
+  once per step for every lane.
+
+The goal of issue 15 is 2,000 match-steps/s or more, through lane batching.
+
+    python benchmarks/evaluate.py                       # an untrained default policy, about a minute
+    python benchmarks/evaluate.py --matches 8 --lanes 16 --max-steps 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from envs import ArenaConfig  # noqa: E402
+from league.manager import evaluation_matches  # noqa: E402
+from league.match import play_matches  # noqa: E402
+from league.players import make_player_factory  # noqa: E402
+from models.config import load_model_config  # noqa: E402
+from models.policy import build_policy  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(prog="python benchmarks/evaluate.py", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--matches", type=int, default=4)
+    parser.add_argument("--lanes", type=int, default=8)
+    parser.add_argument("--max-steps", type=int, default=300, help="match timeout in decisions")
+    parser.add_argument("--model", default="default", help="model preset (conf/model)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    policy = build_policy(load_model_config(args.model))
+    arena = ArenaConfig(max_steps=args.max_steps)
+    with tempfile.TemporaryDirectory() as tmp:
+        weights = Path(tmp) / "policy.pt"
+        torch.save(policy.networks.state_dict(), weights)
+        spec = f"policy:{weights}" + ("" if args.model == "default" else f"@{args.model}")
+        player, opponent = make_player_factory(spec), make_player_factory("bt_easy")
+        play_matches(player, opponent, seeds=[0], max_steps=5)  # compile and warm up
+        start = time.perf_counter()
+        results = play_matches(player, opponent, seeds=range(args.matches), max_steps=args.max_steps)
+        one_by_one = sum(m.length for m in results.records) / (time.perf_counter() - start)
+    evaluation_matches(policy, ArenaConfig(max_steps=5), "bt_easy", 1, 1, seed=0)  # warm up
+    start = time.perf_counter()
+    lanes = evaluation_matches(policy, arena, "bt_easy", args.lanes, args.lanes, seed=0)
+    batched = sum(m.steps for m in lanes) / (time.perf_counter() - start)
+    print(f"default map, {args.max_steps}-step matches against bt_easy, one core, model {args.model}")
+    print(f"one match at a time (league.evaluate):    {one_by_one:8,.0f} match-steps/s")
+    print(f"{args.lanes} lanes side by side (evaluation rounds): {batched:8,.0f} match-steps/s")
+
+
+if __name__ == "__main__":
+    main()
