@@ -46,6 +46,7 @@ import hashlib
 import json
 import logging
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -302,7 +303,9 @@ class LeagueManager:
         self.eval_every = max(1, min(g.eval_every, updates // max(g.min_evaluations, 1)))
         self.stages = list(g.curriculum)
         self.stage_names = [stage_player(s)[0] for s in self.stages]  # each stage's opponent in the store
-        self.evaluator = evaluator if evaluator is not None else PolicyEvaluation(config)
+        self.evaluator = evaluator if evaluator is not None else PolicyEvaluation(config, run_dir)
+        self.run_dir = run_dir
+        self._last_clip = 0  # the update of the last evaluation clip in tensorboard
         self.frames = self.updates = 0
         self._names: dict[int, str] = {}  # player id -> name (ids never change)
         self.recent: collections.deque = collections.deque(maxlen=MIX_WINDOW)  # (kind, opponent) of each match
@@ -378,6 +381,7 @@ class LeagueManager:
             self._rate_snapshot(name, networks, counters, level, matches,
                                 self.config.seed + SNAPSHOT_EVAL_SEED * counters.updates + i)
         self._unfitted = name
+        self._clip(counters)
 
     def _rate_snapshot(self, name: str, networks: nn.Module, counters, level: str, matches: int, seed: int) -> None:
         """The snapshot's evaluation round against one BT level, in the arena's conditions: its own matches."""
@@ -409,6 +413,23 @@ class LeagueManager:
                      counters.updates)
             self.store.set_state(STAGE_KEY, new)
         self._pending["curriculum/eval_win_rate"] = rate
+        self._clip(counters)
+
+    def _clip(self, counters) -> None:
+        """Every ``logger.video_every`` updates, one match of the newest evaluation round as a clip in tensorboard."""
+        every = self.config.logger.video_every
+        folder = getattr(self.evaluator, "last_round", None)
+        if every <= 0 or folder is None or not self.config.logger.tensorboard:
+            return
+        if counters.updates - self._last_clip < every:
+            return
+        first = next(iter(sorted(folder.glob("*.npz"))), None)
+        if first is None:
+            return
+        from league.watch import clip_to_tensorboard
+
+        clip_to_tensorboard(first, self.run_dir / "tensorboard", "eval/match", counters.frames)
+        self._last_clip = counters.updates
 
     def scalars(self) -> dict[str, float]:
         """Tensorboard: ``league/elo_online_learner`` (the learner's online rating; the report's is the batch
@@ -435,11 +456,16 @@ class LeagueManager:
 
 class PolicyEvaluation:
     """The default evaluator: the learner's current weights (copied) in a curriculum stage's matches,
-    ``collector.lanes`` matches side by side on the run's arena."""
+    ``collector.lanes`` matches side by side on the run's arena. With a run directory it keeps the
+    replays of the last ``league.eval_replays`` rounds under ``RUN_DIR/replays/`` (``last_round``: the
+    newest round's folder)."""
 
-    def __init__(self, config):
+    def __init__(self, config, run_dir: Path | None = None):
         self.config = config
         self.policy = None  # built at the first round
+        keep = config.league.eval_replays
+        self.replays = None if run_dir is None or keep <= 0 else Path(run_dir) / "replays"
+        self.last_round: Path | None = None
 
     def __call__(self, networks: nn.Module, stage, matches: int, seed: int) -> list[EvalMatch]:
         from models.policy import build_policy
@@ -447,17 +473,28 @@ class PolicyEvaluation:
         if self.policy is None:
             self.policy = build_policy(self.config.model)
         self.policy.networks.load_state_dict(networks.state_dict())
-        return evaluation_matches(self.policy, self.config.env, stage, matches, self.config.collector.lanes, seed,
-                                  opponent_nsrl=self.config.league.opponent_nsrl)
+        folder = None
+        if self.replays is not None:  # a round is named by its seed, unique per update and opponent
+            folder = self.replays / f"round-{seed}-{stage.opponent.replace(':', '_').replace('/', '_')}"
+            shutil.rmtree(folder, ignore_errors=True)  # a round replayed after a resume
+        results = evaluation_matches(self.policy, self.config.env, stage, matches, self.config.collector.lanes,
+                                     seed, opponent_nsrl=self.config.league.opponent_nsrl, replays=folder)
+        if folder is not None:
+            self.last_round = folder
+            rounds = sorted((p for p in self.replays.glob("round-*") if p.is_dir()), key=lambda p: p.stat().st_mtime)
+            for old in rounds[:-self.config.league.eval_replays]:
+                shutil.rmtree(old, ignore_errors=True)
+        return results
 
 
 @torch.no_grad()
 def evaluation_matches(policy, arena, stage, matches: int, lanes: int, seed: int,
-                       opponent_nsrl: bool = True) -> list[EvalMatch]:
+                       opponent_nsrl: bool = True, replays: Path | None = None) -> list[EvalMatch]:
     """``matches`` matches of ``policy`` (seat 0, spawn slots in turn, regions drawn uniformly) in a curriculum
     stage's conditions against its opponent (a ``CurriculumStage``, or a BT level's name: that level in the
     arena's conditions), each lane playing an assigned share (so quick matches are not favoured), actions
-    sampled as in training; the torch RNG of the caller is left as it was. Like
+    sampled as in training; the torch RNG of the caller is left as it was; ``replays``: a folder to save
+    each finished match's replay in. Like
     ``league.train.evaluate.evaluate``, with each match's facts for the store."""
     from torchrl.envs import Compose, InitTracker, TransformedEnv
     from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -474,7 +511,7 @@ def evaluation_matches(policy, arena, stage, matches: int, lanes: int, seed: int
     with torch.random.fork_rng(), set_exploration_type(ExplorationType.RANDOM):
         torch.manual_seed(seed)
         env = TransformedEnv(MatchEnv(arena, lanes, StageSource(stage, arena.decision_hz), seed=seed,
-                                      opponent_nsrl=opponent_nsrl),
+                                      opponent_nsrl=opponent_nsrl, replays=replays),
                              Compose(InitTracker(), policy.make_tensordict_primer()))
         td = env.reset()
         while (played < quota).any():

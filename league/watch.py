@@ -89,6 +89,35 @@ def write(replay: Replay, out: Path, view: str = "follow", start_s: float = 0.0,
     return out
 
 
+CLIP_SIZE = (480, 270)
+CLIP_SECONDS = 20.0  # a clip in tensorboard: the match's first 20 s, every other decision
+
+
+def clip_to_tensorboard(replay_path: Path, log_dir: Path, tag: str, step: int) -> None:
+    """A replay's first ``CLIP_SECONDS`` as an animated GIF image in the tensorboard log at ``log_dir``.
+
+    Tensorboard shows a GIF-encoded image summary as a moving picture; it is what ``add_video`` writes,
+    without the moviepy dependency that torch's ``add_video`` needs."""
+    import io
+
+    import imageio.v2 as imageio
+    from tensorboard.compat.proto.summary_pb2 import Summary
+    from torch.utils.tensorboard import SummaryWriter
+
+    from league.frames import FrameRenderer
+
+    replay = Replay.load(replay_path)
+    renderer = FrameRenderer(replay, arena_map_for(replay), CLIP_SIZE)
+    last = min(replay.steps, int(round(CLIP_SECONDS / replay.dt)))
+    buffer = io.BytesIO()
+    with imageio.get_writer(buffer, format="GIF", duration=2000.0 * replay.dt, loop=0) as writer:
+        for t in range(0, last + 1, 2):
+            writer.append_data(renderer.frame(t))
+    image = Summary.Image(height=CLIP_SIZE[1], width=CLIP_SIZE[0], colorspace=3, encoded_image_string=buffer.getvalue())
+    with SummaryWriter(str(log_dir)) as tb:
+        tb._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), global_step=step)
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))

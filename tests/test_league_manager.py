@@ -360,3 +360,39 @@ def test_a_second_run_of_the_same_arena_takes_its_calibration_from_the_cache(tmp
     other = dataclasses.replace(cfg, env=make_config({"map_size": [200.0, 160.0], "max_steps": 31}))
     open_league(other, tmp_path / "third").close()  # another arena: played anew
     assert len(played) == 2 and len(list((tmp_path / "cache").glob("*.json"))) == 2
+
+
+def test_evaluation_rounds_keep_the_replays_of_the_last_rounds_and_clip_one_into_tensorboard(tmp_path, networks):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from envs.config import make_config
+    from league.manager import PolicyEvaluation
+    from league.replay import Replay, resimulate
+    from league.train.config import LoggerConfig
+
+    cfg = config(curriculum=LEVELS, bt=1.0, eval_replays=2, eval_every=1, eval_matches=3)
+    cfg.env = make_config({"map_size": [200.0, 160.0], "max_steps": 30})
+    cfg.collector.lanes = 2
+    cfg.logger = LoggerConfig(video_every=2)
+    with open_league(cfg, tmp_path) as store:
+        manager = LeagueManager(cfg, tmp_path, store)
+        assert isinstance(manager.evaluator, PolicyEvaluation)
+        for update in (1, 2, 3):
+            manager.on_update(networks, counters(update))
+            manager.on_matches([])
+        rounds = sorted(p.name for p in (tmp_path / "replays").iterdir())
+        assert len(rounds) == 2  # the last two rounds; the first one is gone
+        evals = [m for m in store.matches(purpose="eval")]
+    replays = sorted((tmp_path / "replays").glob("round-*/*.npz"))
+    assert len(replays) >= 2 * 3  # every match of those rounds (a lane may finish one more)
+    replay = Replay.load(replays[0])
+    assert replay.meta["players"].count("learner") == 1 and replay.steps > 0
+    assert replay.steps in {m.length for m in evals}
+    again = resimulate(replay)  # the recorded actions replay to the same states
+    assert (again.agents == replay.agents).all()
+    # a clip at update 2 (video_every=2): one GIF image in the run's tensorboard
+    events = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0})
+    events.Reload()
+    assert events.Tags()["images"] == ["eval/match"]
+    (clip,) = events.Images("eval/match")
+    assert clip.encoded_image_string[:6] in (b"GIF87a", b"GIF89a") and clip.width == 480

@@ -4,3 +4,4 @@ progress_bar: true        # live bar on a terminal; elsewhere a line every conso
 console_every: 10
 checkpoint_seconds: 600   # RUN_DIR/checkpoints every 10 minutes and at exit
 keep_checkpoints: 3
+video_every: 50           # an evaluation match as a clip in tensorboard every 50 updates (league runs)

@@ -140,6 +140,7 @@ class LeagueConfig:
     eval_every: int = 50  # updates between evaluation rounds of the current stage ...
     min_evaluations: int = 4  # ... fewer when the run is short: at least this many rounds per run
     eval_matches: int = 32  # matches per evaluation round (recorded with purpose eval)
+    eval_replays: int = 3  # evaluation rounds whose replays a run keeps (RUN_DIR/replays, league.watch); 0: none
     # ratings (source league): every new snapshot plays this many matches against each BT level (0: none)
     snapshot_eval_matches: int = 16
     # matches per pair of BT levels played once per run before training, in its arena: the levels' ratings
@@ -159,6 +160,7 @@ class LoggerConfig:
     console_every: int = 10  # updates between console lines when there is no terminal
     checkpoint_seconds: float = 600.0  # seconds between checkpoints (and one at exit)
     keep_checkpoints: int = 3  # newest checkpoints kept; older ones are deleted
+    video_every: int = 50  # updates between evaluation clips in tensorboard (a league run's rounds); 0: none
 
 
 @dataclass
@@ -365,6 +367,8 @@ def check(config: TrainConfig) -> None:
     _need(lg.keep_checkpoints >= 2, "logger.keep_checkpoints", lg.keep_checkpoints,
           ">= 2 (a corrupt newest checkpoint falls back to the previous one)")
     _need(lg.console_every >= 1, "logger.console_every", lg.console_every, ">= 1")
+    _need(lg.video_every >= 0, "logger.video_every", lg.video_every, ">= 0 (0: no clips)")
+    _need(g.eval_replays >= 0, "league.eval_replays", g.eval_replays, ">= 0 (0: no replays)")
     pp = config.paper
     for key in ("curve_points", "eval_matches", "eval_lanes", "coverage_matches", "coverage_max_steps",
                 "range_episodes", "range_steps"):

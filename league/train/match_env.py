@@ -33,6 +33,7 @@ and navmesh path choices.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -77,6 +78,7 @@ class _Lane:
     seed: int = 0  # the arena's reset seed of this match
     steps: int = 0
     outcome: int = 0
+    recorder: object = None  # league.replay.ReplayRecorder of this match, when the env keeps replays
 
     def agent(self, seat: int) -> str:
         return AGENTS[self.slot if seat == LEARNER else 1 - self.slot]
@@ -86,10 +88,13 @@ class MatchEnv(EnvBase):
     """``lanes`` training matches with the learner in seat 0 (see the module doc)."""
 
     def __init__(self, arena: ArenaConfig, lanes: int, opponents: OpponentSource, seed: int = 0,
-                 opponent_nsrl: bool = True):
+                 opponent_nsrl: bool = True, replays: str | Path | None = None):
         super().__init__(batch_size=torch.Size([lanes]), device="cpu")
         self.opponents = opponents
         self.opponent_nsrl = opponent_nsrl  # false: the NSRL rules apply to the learner's seat only
+        # a directory to save every finished match's replay in (evaluation rounds; never training)
+        self.replays = None if replays is None else Path(replays)
+        self.saved = 0  # replays saved
         self.lanes = [_Lane(parallel_env(config=arena)) for _ in range(lanes)]
         self.rng = np.random.default_rng(seed)
         # Running totals of each lane's match: SEAT_TOTALS name -> [lanes, SEATS, width].
@@ -132,6 +137,12 @@ class MatchEnv(EnvBase):
             options["nsrl_agents"] = [lane.agent(LEARNER)]
         lane.observations, infos = lane.arena.reset(seed=lane.seed, options=options)
         lane.region = int(infos[AGENTS[0]]["region"])
+        if self.replays is not None:
+            from league.replay import ReplayRecorder
+
+            opponent = "learner" if lane.matchup.player is None else getattr(lane.matchup.player, "name", "opponent")
+            names = ("learner", opponent) if lane.slot == 0 else (opponent, "learner")  # by agent
+            lane.recorder = ReplayRecorder(lane.arena, lane.seed, options, names, lane.matches - 1)
         for totals in self.totals.values():
             totals[index] = 0.0
         lane.steps = 0
@@ -169,10 +180,20 @@ class MatchEnv(EnvBase):
                 step_totals["episode_terms"][i, seat] = info["reward_terms"]
                 step_totals["episode_shots"][i, seat, 0] = info["num_shots"]
                 step_totals["episode_hits"][i, seat, 0] = info["hits"].sum()
+            if lane.recorder is not None:
+                by_agent = (None, lane.matchup.player) if lane.slot == 0 else (lane.matchup.player, None)
+                seat_of = (LEARNER, OPPONENT) if lane.slot == 0 else (OPPONENT, LEARNER)
+                lane.recorder.record(np.stack([played[i, seat] for seat in seat_of]), by_agent)
             if terminated[names[0]] or truncated[names[0]]:
                 done[i] = True
                 winner = infos[names[0]]["winner"]
                 lane.outcome = 0 if winner < 0 else (1 if winner == lane.slot else -1)
+                if lane.recorder is not None:
+                    self.replays.mkdir(parents=True, exist_ok=True)
+                    lane.recorder.finish(None if winner < 0 else int(winner)).save(
+                        self.replays / f"match_{self.saved:04d}_seed_{lane.seed}.npz")
+                    self.saved += 1
+                    lane.recorder = None
         step_totals["episode_return"] = rewards
         step_totals["episode_navmesh"] = _IS_NAVMESH[played[..., sp.H_PATH_TYPE]][..., None]
         for name, value in step_totals.items():
