@@ -173,3 +173,19 @@ def test_terrain_must_be_known_and_not_given_with_a_map_file():
 def test_record_refuses_an_empty_list_of_episodes():
     with pytest.raises(ValueError, match="no episodes"):
         record(Trigger, static_target, make_config(), [])
+
+
+def test_a_recording_can_keep_every_episode_as_a_replay_that_resimulates(tmp_path):
+    from league.replay import Replay, resimulate
+
+    arena = make_config({"map_size": [200.0, 160.0], "max_steps": 40})
+    episodes = [Episode(seed=s, learner_slot=s % 2, region=s % 8) for s in range(3)]
+    rec = record(lambda: BTPlayer("bt_easy"), static_target, arena, episodes, lanes=2, replays=tmp_path)
+    files = sorted(tmp_path.glob("episode_*.npz"))
+    assert len(files) == 3
+    for path, match in zip(files, rec.results.records):
+        replay = Replay.load(path)
+        assert replay.steps == match.length and replay.meta["seed"] == match.seed
+        assert replay.meta["players"][match.side_a] == "bt_easy"  # the measured player on its own agent
+    again = resimulate(Replay.load(files[1]))
+    assert (again.agents == Replay.load(files[1]).agents).all()

@@ -242,7 +242,7 @@ def measure(config: TrainConfig, arm_dir: Path, opponent: str, stop: threading.E
 
         def winrate(weights=weights):
             rec = record(_policy(config, weights), _bt(opponent, arena), arena, eval_episodes(p.eval_matches),
-                         p.eval_lanes)
+                         p.eval_lanes, replays=out_dir / f"replays-{frames:012d}" if p.replays else None)
             r = rec.results
             return {"wins": r.wins, "draws": r.draws, "losses": r.losses, "matches": r.matches,
                     "mean_length": r.mean_length}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -104,15 +105,17 @@ class _Lane:
     shots: list | None = None
     fired: list | None = None  # rounds fired by (player, opponent)
     hits: list | None = None
+    recorder: object = None  # league.replay.ReplayRecorder, when the episodes' replays are kept
 
 
 def record(make_player: PlayerFactory, make_opponent: PlayerFactory, arena: ArenaConfig,
-           episodes: Sequence[Episode], lanes: int = 16) -> Recording:
+           episodes: Sequence[Episode], lanes: int = 16, replays: str | Path | None = None) -> Recording:
     """Play every episode, ``lanes`` at a time, and record it (see :class:`Recording`).
 
     Each match's players are fresh from the factories and reset with seeds drawn from the
     episode's seed (``league.match.player_seed``), so a recording is a pure function of the
-    factories, the arena config and the episodes."""
+    factories, the arena config and the episodes. ``replays``: a folder to save each episode's
+    replay in (``episode_<index>_seed_<seed>.npz``, ``docs/replays.md``)."""
     if not episodes:
         raise ValueError("record: no episodes to play")
     arena_map = build_map(arena)
@@ -141,6 +144,11 @@ def record(make_player: PlayerFactory, make_opponent: PlayerFactory, arena: Aren
             options["spawn"] = [tuple(p) for p in episode.spawn]
         lane.observations, infos = lane.env.reset(seed=episode.seed, options=options)
         lane.positions = [infos[AGENTS[episode.learner_slot]]["position"][:2].copy()]
+        if replays is not None:
+            from league.replay import ReplayRecorder
+
+            by_agent = names if episode.learner_slot == 0 else names[::-1]
+            lane.recorder = ReplayRecorder(lane.env, episode.seed, options, by_agent, index)
         lane.shots, lane.fired, lane.hits = [], [0, 0], [0, 0]
 
     for k in range(len(pool)):
@@ -156,6 +164,10 @@ def record(make_player: PlayerFactory, make_opponent: PlayerFactory, arena: Aren
         for k, me, them, mine, theirs in zip(active, own, other, acts, replies):
             lane = pool[k]
             lane.observations, _, _, _, infos = lane.env.step({me: mine, them: theirs})
+            if lane.recorder is not None:
+                mover = {me: players[k][0], them: players[k][1]}
+                lane.recorder.record(np.stack([mine if a == me else theirs for a in AGENTS]),
+                                     tuple(mover[a] for a in AGENTS))
             info = infos[me]
             lane.positions.append(info["position"][:2].copy())
             n = info["num_shots"]
@@ -178,6 +190,11 @@ def record(make_player: PlayerFactory, make_opponent: PlayerFactory, arena: Aren
                     shots=tuple(lane.fired), hits=tuple(lane.hits))
                 positions[lane.index] = np.array(lane.positions, np.float64)
                 shots[lane.index] = np.array(lane.shots, np.float64).reshape(-1, len(SHOT_COLUMNS))
+                if lane.recorder is not None:
+                    Path(replays).mkdir(parents=True, exist_ok=True)
+                    lane.recorder.finish(None if winner_agent < 0 else int(winner_agent)).save(
+                        Path(replays) / f"episode_{lane.index:04d}_seed_{episode.seed}.npz")
+                    lane.recorder = None
                 start(k)
     return Recording(MatchResults(tuple(records)), positions, shots)
 

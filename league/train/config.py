@@ -171,6 +171,7 @@ class PaperConfig:
     curve_points: int = 6  # snapshots of each arm, evenly over training, in the win-rate curve (plus the start)
     eval_matches: int = 64  # evaluation matches against the BT per point of the curve
     eval_lanes: int = 16  # evaluation matches played side by side (one policy batch)
+    replays: bool = False  # keep the curve's evaluation matches as replays (ARM/measurements/replays-<frames>/)
     coverage_matches: int = 32  # matches with spawns anywhere on the map for the heat maps
     coverage_max_steps: int = 3000  # their timeout in decisions (3000: 5 minutes)
     range_distances: List[float] = field(default_factory=lambda: [10.0, 25.0, 50.0])  # metres to the target
