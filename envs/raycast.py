@@ -165,6 +165,34 @@ def _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r):
     return r
 
 
+@njit(cache=True, inline="always")
+def _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r):
+    """Fill the open rows that meet a base cell of top h crossed from t to t_next: on its side, or
+    from above; returns the lowest row still open."""
+    d = max(t, 0.05)
+    while r >= 0 and eye + d * tan_rows[r] <= h:
+        out[r, col] = d * inv_cos_rows[r]
+        r -= 1
+    while r >= 0 and eye + t_next * tan_rows[r] <= h:
+        out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
+        r -= 1
+    return r
+
+
+@njit(cache=True, inline="always")
+def _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y):
+    """On to the next cell of a level: (t, ix, iy, t_x, t_y, whether the step also leaves the parent)."""
+    if t_x < t_y:
+        return t_x, ix + step_x, iy, t_x + cs * adx, t_y, (ix & 1) == last_x
+    return t_y, ix, iy + step_y, t_x, t_y + cs * ady, (iy & 1) == last_y
+
+
+@njit(cache=True, inline="always")
+def _level(levels, level, cs0):
+    """A pyramid level's cell size, offset and size."""
+    return cs0 * (1 << level), levels[level, 0], levels[level, 1], levels[level, 2]
+
+
 @njit(cache=True)
 def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
                  opp_d, opp_top, out, col):
@@ -185,8 +213,8 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
     # leaving a cell towards +x leaves its parent too when its index is odd; towards -x, when even
     last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
     adx, ady = abs(inv_dx), abs(inv_dy)
-    level, cs = 0, cs0
-    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+    level = 0
+    cs, base, ny, nx = _level(levels, level, cs0)
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
@@ -200,24 +228,11 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
         if opp_pending and opp_d <= t_next:
             opp_pending = False
             r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
-        d = max(t, 0.05)
-        while r >= 0 and eye + d * tan_rows[r] <= h:
-            out[r, col] = d * inv_cos_rows[r]
-            r -= 1
-        while r >= 0 and eye + t_next * tan_rows[r] <= h:
-            out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
-            r -= 1
+        r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
         if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
             t = depth_range
             break
-        if t_x < t_y:
-            t = t_x
-            ix += step_x
-            t_x += cs * adx
-        else:
-            t = t_y
-            iy += step_y
-            t_y += cs * ady
+        t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             break
@@ -228,8 +243,8 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
         tan = tan_rows[r]
         low = eye + (t if tan >= 0.0 else t_next) * tan
         if h >= low and level > 0:
-            level, cs = level - 1, cs * 0.5
-            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            level -= 1
+            cs, base, ny, nx = _level(levels, level, cs0)
             ix = _child(ix, cs, x + dx * (t + _NUDGE))
             iy = _child(iy, cs, y + dy * (t + _NUDGE))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
@@ -237,30 +252,16 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
         if opp_pending and opp_d <= t_next:
             opp_pending = False
             r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
-        if h >= low:  # a base cell the rows may hit: on its side, or from above
-            d = max(t, 0.05)
-            while r >= 0 and eye + d * tan_rows[r] <= h:
-                out[r, col] = d * inv_cos_rows[r]
-                r -= 1
-            while r >= 0 and eye + t_next * tan_rows[r] <= h:
-                out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
-                r -= 1
+        if h >= low:  # a base cell the rows may hit
+            r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
         if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
             break
         # on to the next cell of this level, and up a level on leaving the parent
-        if t_x < t_y:
-            t = t_x
-            leaves_parent = (ix & 1) == last_x
-            ix += step_x
-            t_x += cs * adx
-        else:
-            t = t_y
-            leaves_parent = (iy & 1) == last_y
-            iy += step_y
-            t_y += cs * ady
+        t, ix, iy, t_x, t_y, leaves_parent = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x,
+                                                        last_y)
         if leaves_parent and level < top_level:
-            level, cs, ix, iy = level + 1, cs * 2.0, ix >> 1, iy >> 1
-            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            level, ix, iy = level + 1, ix >> 1, iy >> 1
+            cs, base, ny, nx = _level(levels, level, cs0)
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     while r >= 0:
         out[r, col] = depth_range
@@ -278,8 +279,8 @@ def lidar_ray(tops, levels, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
     step_x, step_y = (1 if inv_dx > 0.0 else -1), (1 if inv_dy > 0.0 else -1)
     last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
     adx, ady = abs(inv_dx), abs(inv_dy)
-    level, cs = top_level, cs0 * (1 << top_level)
-    base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+    level = top_level
+    cs, base, ny, nx = _level(levels, level, cs0)
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
@@ -292,25 +293,17 @@ def lidar_ray(tops, levels, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
         if h > z:
             if level == 0:
                 return t, kind[iy, ix], h
-            level, cs = level - 1, cs * 0.5
-            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            level -= 1
+            cs, base, ny, nx = _level(levels, level, cs0)
             ix = _child(ix, cs, x + dx * (t + _NUDGE))
             iy = _child(iy, cs, y + dy * (t + _NUDGE))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             continue
-        if t_x < t_y:
-            t = t_x
-            leaves_parent = (ix & 1) == last_x
-            ix += step_x
-            t_x += cs * adx
-        else:
-            t = t_y
-            leaves_parent = (iy & 1) == last_y
-            iy += step_y
-            t_y += cs * ady
+        t, ix, iy, t_x, t_y, leaves_parent = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x,
+                                                        last_y)
         if leaves_parent and level < top_level:
-            level, cs, ix, iy = level + 1, cs * 2.0, ix >> 1, iy >> 1
-            base, ny, nx = levels[level, 0], levels[level, 1], levels[level, 2]
+            level, ix, iy = level + 1, ix >> 1, iy >> 1
+            cs, base, ny, nx = _level(levels, level, cs0)
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     if 0.0 <= opp_d < lidar_range:
         return opp_d, -1, 0.0
