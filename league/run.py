@@ -195,8 +195,7 @@ def _print_closing_lines(config: TrainConfig, run_dir: Path, extension: str | No
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def _train_program(cfg: DictConfig) -> None:
-    from league.train.config import ConfigError
-    from league.train.loop import train  # after hydra has parsed the command line: torch takes a while
+    from league.train.config import ConfigError  # after hydra has parsed the command line: torch takes a while
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
@@ -227,20 +226,30 @@ def _train_program(cfg: DictConfig) -> None:
         driver(config, run_dir, stop=stop)
         _print_closing_lines(config, run_dir, None if stop.is_set() else "")
         return
-    if config.league.source != "league":
-        counters = train(config, run_dir, resume=config.resume is not None, stop=stop)
-    else:
-        from league.train.checkpoints import latest_update
-
-        # a resume cuts the league back to the checkpoint it restarts from
-        store = open_league(config, run_dir, latest_update(run_dir / "checkpoints") if config.resume else None)
-        try:
-            on_update, on_matches = league_hooks(config, run_dir, store)
-            counters = train(config, run_dir, resume=config.resume is not None, stop=stop, on_matches=on_matches,
-                             on_update=on_update)
-        finally:
-            store.close()
+    counters = train_run(config, run_dir, resume=config.resume is not None, stop=stop)
     _print_closing_lines(config, run_dir, None if stop.is_set() else _extension(config, counters.frames))
+
+
+def train_run(config: TrainConfig, run_dir: Path, *, resume: bool, stop: threading.Event, on_update=None):
+    """``train()``, in a league when ``league.source=league``: its store RUN_DIR/league.db (a resume cuts
+    it back to the checkpoint it restarts from) and its hooks, then ``on_update`` (an experiment's own)."""
+    from league.train.checkpoints import latest_update
+    from league.train.loop import train
+
+    if config.league.source != "league":
+        return train(config, run_dir, resume=resume, stop=stop, on_update=on_update)
+    store = open_league(config, run_dir, latest_update(run_dir / "checkpoints") if resume else None)
+    try:
+        league_update, on_matches = league_hooks(config, run_dir, store)
+
+        def both(networks, counters) -> None:
+            league_update(networks, counters)
+            if on_update is not None:
+                on_update(networks, counters)
+
+        return train(config, run_dir, resume=resume, stop=stop, on_matches=on_matches, on_update=both)
+    finally:
+        store.close()
 
 
 def main() -> None:

@@ -47,7 +47,26 @@ def test_the_arms_differ_only_in_the_nsrl_rules():
     rl.env.nsrl = nsrl.env.nsrl
     assert rl.env == nsrl.env and rl.league == nsrl.league and rl.collector == nsrl.collector
     assert rl.seed == nsrl.seed and rl.model == nsrl.model and rl.algo == nsrl.algo
-    assert [(o.kind, o.name) for o in rl.league.opponents] == [("bt", "bt_easy")]
+    assert experiment._opponent_level(rl) == "bt_easy"  # the last stage of the ladder both arms climb
+    assert [stage.opponent for stage in rl.league.curriculum][::8] == ["bt_static", "bt_easy"]
+    assert experiment._opponent_level(_config("league=bt_easy")) == "bt_easy"  # or one fixed level
+
+
+def test_a_timed_arm_keeps_its_curve_points_by_the_clock_and_its_final_weights(tmp_path):
+    """Under time_limit_minutes the curve's snapshots are taken as the minutes pass, the last from
+    the arm's final checkpoint; a resumed arm drops what the killed session took after its checkpoint."""
+    config = _config("time_limit_minutes=10", "paper.curve_points=4", "collector.total_frames=1000000000")
+    networks = experiment.build_policy(config.model).networks
+    take = experiment._snapshotter(config, tmp_path)
+    (tmp_path / "snapshots").mkdir()
+    fpb = config.frames_per_batch
+    for update, seconds in enumerate([0, 100, 160, 200, 299, 310, 450, 599], start=1):
+        take(networks, experiment.Counters(frames=update * fpb, updates=update, seconds=seconds))
+    assert [f // fpb for f, _ in experiment.snapshots(tmp_path)] == [3, 6, 7]  # 150 s, 300 s, 450 s passed
+    take = experiment._snapshotter(config, tmp_path)  # resumed from the checkpoint at update 5
+    for update, seconds in [(6, 290), (7, 320), (8, 460)]:
+        take(networks, experiment.Counters(frames=update * fpb, updates=update, seconds=seconds))
+    assert [f // fpb for f, _ in experiment.snapshots(tmp_path)] == [3, 7, 8]
 
 
 def test_an_opponent_that_is_not_one_bt_level_is_a_config_error(caplog):

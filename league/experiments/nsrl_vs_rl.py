@@ -56,9 +56,10 @@ from league.figures import (
 )
 from league.matchmaking import NUM_REGIONS
 from league.players import BTPlayer
+from league.run import train_run
 from league.train.checkpoints import list_checkpoints, load_latest
 from league.train.config import ConfigError, TrainConfig
-from league.train.loop import train
+from league.train.loop import Counters
 from league.train.opponents import FrozenPolicy, PolicyPlayer
 from models.policy import build_policy
 from models.snapshots import save_policy_weights
@@ -86,14 +87,15 @@ def run(config: TrainConfig, run_dir: Path, stop: threading.Event | None = None)
         arm_dir.mkdir(exist_ok=True)
         (arm_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(arm_config)))
         latest = load_latest(arm_dir / "checkpoints") if list_checkpoints(arm_dir / "checkpoints") else None
-        if latest is not None and latest[0]["counters"]["frames"] >= config.collector.total_frames:
-            continue
-        log.info("arm %s: training in %s (NSRL rules %s)", arm, arm_dir, "on" if ARMS[arm][0] else "off")
-        _save_initial_snapshot(arm_config, arm_dir)
-        train(arm_config, arm_dir, resume=latest is not None, stop=stop, on_update=_snapshotter(arm_config, arm_dir))
-        if stop.is_set():
-            log.warning("stopped in arm %s; continue with: python -m league.run resume=%s", arm, run_dir)
-            return None
+        if latest is None or not _budget_spent(config, latest[0]["counters"]):
+            log.info("arm %s: training in %s (NSRL rules %s)", arm, arm_dir, "on" if ARMS[arm][0] else "off")
+            _save_initial_snapshot(arm_config, arm_dir)
+            train_run(arm_config, arm_dir, resume=latest is not None, stop=stop,
+                      on_update=_snapshotter(arm_config, arm_dir))
+            if stop.is_set():
+                log.warning("stopped in arm %s; continue with: python -m league.run resume=%s", arm, run_dir)
+                return None
+        _save_final_snapshot(arm_config, arm_dir)
     results = measure_arms(config, run_dir, opponent, stop)
     if results is None:
         log.warning("stopped while measuring; continue with: python -m league.run resume=%s", run_dir)
@@ -102,12 +104,22 @@ def run(config: TrainConfig, run_dir: Path, stop: threading.Event | None = None)
 
 
 def _opponent_level(config: TrainConfig) -> str:
-    """The BT level both arms train and are evaluated against: the one opponent of a fixed league."""
+    """The BT level both arms are evaluated against: the one opponent of a fixed league, or the last
+    stage of a curriculum of BT levels only (both arms climb the same ladder towards it)."""
     lg = config.league
-    if lg.source != "fixed" or len(lg.opponents) != 1 or lg.opponents[0].kind != "bt":
-        raise ConfigError(f"league={lg.source}/{[(o.kind, o.name) for o in lg.opponents]}: nsrl_vs_rl expects "
-                          f"league.source=fixed with one opponent of kind bt (e.g. league=bt_easy)")
-    return lg.opponents[0].name
+    if lg.source == "fixed" and len(lg.opponents) == 1 and lg.opponents[0].kind == "bt":
+        return lg.opponents[0].name
+    if lg.source == "league" and lg.curriculum and lg.latest_self == 0 and lg.snapshots == 0:
+        return lg.curriculum[-1].opponent
+    raise ConfigError(f"league={lg.source}/{[(o.kind, o.name) for o in lg.opponents]}: nsrl_vs_rl expects "
+                      f"league.source=fixed with one opponent of kind bt (e.g. league=bt_easy), or a "
+                      f"curriculum of BT levels with latest_self=0 and snapshots=0 (league=curriculum_bt_easy)")
+
+
+def _budget_spent(config: TrainConfig, counters: dict) -> bool:
+    """Whether an arm has trained its budget: collector.total_frames, or time_limit_minutes of its own."""
+    limit_s = 60.0 * config.time_limit_minutes or float("inf")
+    return counters["frames"] >= config.collector.total_frames or counters["seconds"] >= limit_s
 
 
 def arm_config_of(config: TrainConfig, arm: str) -> TrainConfig:
@@ -140,19 +152,44 @@ def _save_initial_snapshot(config: TrainConfig, arm_dir: Path) -> None:
 
 
 def _snapshotter(config: TrainConfig, arm_dir: Path):
-    """train()'s on_update: the weights every 1/curve_points of the run and after its last update.
-    A snapshot taken after the last checkpoint of a killed run is replaced on resume by the one of
-    the run that goes on (the curve follows the weights that were finally trained)."""
+    """train()'s on_update: the weights every 1/curve_points of the run (of its frames, or of its
+    minutes under time_limit_minutes) and after its last update (_save_final_snapshot for a time
+    budget: the update that spends it is only known after it). A snapshot taken after the last
+    checkpoint of a killed run is replaced on resume by the one of the run that goes on (the curve
+    follows the weights that were finally trained)."""
     total = config.collector.total_frames
     updates = -(-total // config.frames_per_batch)
     points = min(config.paper.curve_points, updates)
     at = {round(k * updates / points) for k in range(1, points + 1)}
+    limit_s = 60.0 * config.time_limit_minutes
+    taken: set[int] | None = None  # the time points saved (the first update of a session: those before it)
 
     def on_update(networks, counters) -> None:
-        if counters.updates in at or counters.frames >= total:
+        nonlocal taken
+        if limit_s:
+            point = int(points * counters.seconds / limit_s)  # time points passed (seconds: before this update)
+            if taken is None:  # resumed: drop what the killed session saved after its checkpoint
+                taken = set(range(1, point + 1))
+                for frames, path in snapshots(arm_dir):
+                    if frames > counters.frames - config.frames_per_batch:
+                        path.unlink()
+            if 0 < point < points and point not in taken:
+                taken.add(point)
+                save_policy_weights(networks, _snapshot_path(arm_dir, counters.frames))
+        elif counters.updates in at or counters.frames >= total:
             save_policy_weights(networks, _snapshot_path(arm_dir, counters.frames))
 
     return on_update
+
+
+def _save_final_snapshot(config: TrainConfig, arm_dir: Path) -> None:
+    """The curve's last point: the arm's final weights (its newest checkpoint), if not saved yet."""
+    state, _ = load_latest(arm_dir / "checkpoints")
+    path = _snapshot_path(arm_dir, state["counters"]["frames"])
+    if not path.is_file():
+        networks = build_policy(config.model).networks
+        networks.load_state_dict(state["networks"])
+        save_policy_weights(networks, path)
 
 
 # -- measurements ---------------------------------------------------------------------------------
