@@ -52,7 +52,7 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
     combat = st[0, S_VISIBLE] > 0 or st[1, S_VISIBLE] > 0
     B[B_POSITION] = 2.0 * x / w - 1.0
     B[B_POSITION + 1] = 2.0 * y / h - 1.0
-    B[B_POSITION + 2] = z / 50.0
+    B[B_POSITION + 2] = z / sp.ALTITUDE_M
     B[B_VIEW], B[B_VIEW + 1], B[B_VIEW + 2] = math.sin(yaw), math.cos(yaw), pitch / prm[P_PITCH_LIMIT]
     B[B_VEL_W], B[B_VEL_W + 1], B[B_VEL_W + 2] = st[a, S_VX] / sprint, st[a, S_VY] / sprint, st[a, S_VZ] / sprint
     vf, vl = _local(yaw, st[a, S_VX], st[a, S_VY])
@@ -66,27 +66,27 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
     B[B_LEAN + int(st[a, S_LEAN])] = 1.0
     B[B_ADS] = st[a, S_ADS]
     B[B_SPRINT] = st[a, S_SPRINTING]
-    B[B_RECOIL] = math.degrees(st[a, S_RECOIL_YAW]) / 10.0
-    B[B_RECOIL + 1] = math.degrees(st[a, S_RECOIL_PITCH]) / 10.0
-    B[B_SPREAD] = st[a, S_SPREAD] / 10.0
+    B[B_RECOIL] = math.degrees(st[a, S_RECOIL_YAW]) / sp.ANGLE_DEG
+    B[B_RECOIL + 1] = math.degrees(st[a, S_RECOIL_PITCH]) / sp.ANGLE_DEG
+    B[B_SPREAD] = st[a, S_SPREAD] / sp.ANGLE_DEG
     if st[a, S_NAV_RUNNING] > 0:
         B[B_NAVMESH] = 1.0
         B[B_NAVMESH + 1] = max(1.0 - (t - st[a, S_NAV_T0]) / prm[P_NAV_LIMIT], 0.0)
         i, n = int(st[a, S_NAV_I]), int(st[a, S_NAV_N])
         if i < n:
             dx, dy = nav_path[i, 0] - x, nav_path[i, 1] - y
-            B[B_NAVMESH + 2] = math.sqrt(dx * dx + dy * dy) / 50.0
+            B[B_NAVMESH + 2] = math.sqrt(dx * dx + dy * dy) / sp.NEAR_M
             _put_bearing(B, B_NAVMESH + 3, yaw, dx, dy)
             left = math.sqrt(dx * dx + dy * dy)
             for j in range(i + 1, n):
                 left += math.sqrt((nav_path[j, 0] - nav_path[j - 1, 0]) ** 2 + (nav_path[j, 1] - nav_path[j - 1, 1]) ** 2)
-            B[B_NAVMESH + 5] = left / 500.0
+            B[B_NAVMESH + 5] = left / sp.ROUTE_M
     B[B_TIME_LEFT] = 1.0 - world[W_STEP] / max_steps
     B[B_REGION + region] = 1.0
     B[B_REGION_POS] = 2.0 * (x - rx0) / (rx1 - rx0) - 1.0
     B[B_REGION_POS + 1] = 2.0 * (y - ry0) / (ry1 - ry0) - 1.0
-    B[B_BOUNDS], B[B_BOUNDS + 1] = min(x / 50.0, 1.0), min((w - x) / 50.0, 1.0)
-    B[B_BOUNDS + 2], B[B_BOUNDS + 3] = min(y / 50.0, 1.0), min((h - y) / 50.0, 1.0)
+    B[B_BOUNDS], B[B_BOUNDS + 1] = min(x / sp.NEAR_M, 1.0), min((w - x) / sp.NEAR_M, 1.0)
+    B[B_BOUNDS + 2], B[B_BOUNDS + 3] = min(y / sp.NEAR_M, 1.0), min((h - y) / sp.NEAR_M, 1.0)
     for hd in range(sp.NUM_HEADS):
         B[B_PREV_ACTION + H_OFFSETS[hd] + prev_action[a, hd]] = 1.0
     g_e = ground_at(ground, cs, x + 0.5, y)
@@ -94,21 +94,21 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
     g_n = ground_at(ground, cs, x, y + 0.5)
     g_s = ground_at(ground, cs, x, y - 0.5)
     B[B_SLOPE], B[B_SLOPE + 1] = g_e - g_w, g_n - g_s
-    B[B_STATS] = st[a, S_SHOTS_TOTAL] / 100.0
-    B[B_STATS + 1] = st[a, S_HITS_TOTAL] / 20.0
+    B[B_STATS] = st[a, S_SHOTS_TOTAL] / sp.SHOTS_FIRED
+    B[B_STATS + 1] = st[a, S_HITS_TOTAL] / sp.HITS_DEALT
     B[B_STATS + 2] = st[a, S_DMG_TAKEN_TOTAL] / maxh
     B[B_IN_COMBAT] = 1.0 if combat else 0.0
     under_fire = t - st[a, S_INCOMING_T] <= 1.0
     B[B_UNDER_FIRE] = 1.0 if under_fire else 0.0
-    B[B_SINCE_HIT] = _age(t, st[a, S_LAST_HIT_TAKEN_T], 10.0)
-    B[B_SINCE_SHOT] = _age(t, st[a, S_LAST_SHOT_T], 10.0)
+    B[B_SINCE_HIT] = _age(t, st[a, S_LAST_HIT_TAKEN_T], sp.RECENT_S)
+    B[B_SINCE_SHOT] = _age(t, st[a, S_LAST_SHOT_T], sp.RECENT_S)
     B[B_AIR] = st[a, S_AIR_TIME] / prm[P_AIR_TIME]
-    B[B_EYE] = (ez - z) / 2.0
+    B[B_EYE] = (ez - z) / sp.EYE_HEIGHT_M
     B[B_BLOCKED] = st[a, S_BLOCKED]
-    B[B_DISP], B[B_DISP + 1] = st[a, S_DISP_F], st[a, S_DISP_L]
+    B[B_DISP], B[B_DISP + 1] = st[a, S_DISP_F] / sp.DISPLACEMENT_M, st[a, S_DISP_L] / sp.DISPLACEMENT_M
     B[B_DMG_TAKEN] = st[a, S_DMG_TAKEN_STEP] / maxh
     B[B_DMG_DEALT] = st[a, S_DMG_DEALT_STEP] / maxh
-    B[B_SHOTS] = st[a, S_SHOTS_STEP] / 3.0
+    B[B_SHOTS] = st[a, S_SHOTS_STEP] / sp.SHOTS_PER_STEP
 
 
 
@@ -137,14 +137,14 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
             px, py = parts[k, 0] - ex, parts[k, 1] - ey
             pz = 0.5 * (parts[k, 2] + parts[k, 3]) - ez
             ph = math.sqrt(px * px + py * py)
-            O[O_AIM_ERR + 2 * k] = math.degrees(_wrap(math.atan2(py, px) - yaw)) / 10.0
-            O[O_AIM_ERR + 2 * k + 1] = math.degrees(math.atan2(pz, ph) - pitch) / 10.0
-            O[O_PART_DIST + k] = math.sqrt(ph * ph + pz * pz) / 300.0
-        _put_local(O, O_REL_L, yaw, bdx, bdy, bdz, 100.0)
-        O[O_REL_W], O[O_REL_W + 1] = bdx / 100.0, bdy / 100.0
-        O[O_DIST] = dist / 300.0
+            O[O_AIM_ERR + 2 * k] = math.degrees(_wrap(math.atan2(py, px) - yaw)) / sp.ANGLE_DEG
+            O[O_AIM_ERR + 2 * k + 1] = math.degrees(math.atan2(pz, ph) - pitch) / sp.ANGLE_DEG
+            O[O_PART_DIST + k] = math.sqrt(ph * ph + pz * pz) / sp.FAR_M
+        _put_local(O, O_REL_L, yaw, bdx, bdy, bdz, sp.LOCAL_M)
+        O[O_REL_W], O[O_REL_W + 1] = bdx / sp.LOCAL_M, bdy / sp.LOCAL_M
+        O[O_DIST] = dist / sp.FAR_M
         _put_bearing(O, O_BEARING, yaw, bdx_e, bdy_e)
-        O[O_ELEV] = math.degrees(math.atan2(bdz, max(dist, 1e-6))) / 90.0
+        O[O_ELEV] = math.degrees(math.atan2(bdz, max(dist, 1e-6))) / sp.ELEVATION_DEG
         _put_local(O, O_VEL, yaw, st[b, S_VX], st[b, S_VY], st[b, S_VZ], sprint)
         speed_b = math.sqrt(st[b, S_VX] ** 2 + st[b, S_VY] ** 2)
         O[O_SPEED] = speed_b / sprint
@@ -157,7 +157,7 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
         O[O_AIMING] = max(math.cos(ang), 0.0) ** 8
         prev_d = st[a, S_DIST_PREV]
         if prev_d > 0:
-            O[O_DIST_CHANGE] = (dist - prev_d) / 5.0
+            O[O_DIST_CHANGE] = (dist - prev_d) / sp.DISTANCE_CHANGE_M
         O[O_MOVING] = 1.0 if speed_b > 0.5 else 0.0
         # the barrel as it points now, recoil and all, in every component (a shot leaves along it)
         bp, by_ = pitch + st[a, S_RECOIL_PITCH], yaw + st[a, S_RECOIL_YAW]
@@ -173,48 +173,48 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
     kx, ky, kz = x, y, z
     if st[a, S_SEEN_EVER] > 0:
         sdx, sdy, sdz = st[a, S_SEEN_X] - x, st[a, S_SEEN_Y] - y, st[a, S_SEEN_Z] - z
-        _put_local(O, O_SEEN_L, yaw, sdx, sdy, sdz, 100.0)
+        _put_local(O, O_SEEN_L, yaw, sdx, sdy, sdz, sp.LOCAL_M)
         O[O_SEEN_W] = 2.0 * st[a, S_SEEN_X] / w - 1.0
         O[O_SEEN_W + 1] = 2.0 * st[a, S_SEEN_Y] / h - 1.0
-        O[O_SEEN_DIST] = math.sqrt(sdx * sdx + sdy * sdy) / 300.0
+        O[O_SEEN_DIST] = math.sqrt(sdx * sdx + sdy * sdy) / sp.FAR_M
         _put_bearing(O, O_SEEN_BEAR, yaw, sdx, sdy)
         known_t, kx, ky, kz = st[a, S_SEEN_T], st[a, S_SEEN_X], st[a, S_SEEN_Y], st[a, S_SEEN_Z]
-    O[O_SEEN_AGE] = _age(t, st[a, S_SEEN_T], 30.0)
+    O[O_SEEN_AGE] = _age(t, st[a, S_SEEN_T], sp.MEMORY_S)
     O[O_HEARD_NOW] = st[a, S_HEARD_NOW]
     if st[a, S_HEARD_T] > NEVER / 2:
         hdx, hdy, hdz = st[a, S_HEARD_X] - x, st[a, S_HEARD_Y] - y, st[a, S_HEARD_Z] - z
-        _put_local(O, O_HEARD_L, yaw, hdx, hdy, hdz, 100.0)
+        _put_local(O, O_HEARD_L, yaw, hdx, hdy, hdz, sp.LOCAL_M)
         O[O_HEARD_W] = 2.0 * st[a, S_HEARD_X] / w - 1.0
         O[O_HEARD_W + 1] = 2.0 * st[a, S_HEARD_Y] / h - 1.0
-        O[O_HEARD_DIST] = math.sqrt(hdx * hdx + hdy * hdy) / 300.0
+        O[O_HEARD_DIST] = math.sqrt(hdx * hdx + hdy * hdy) / sp.FAR_M
         _put_bearing(O, O_HEARD_BEAR, yaw, hdx, hdy)
         if st[a, S_HEARD_T] > known_t:
             known_t, kx, ky, kz = st[a, S_HEARD_T], st[a, S_HEARD_X], st[a, S_HEARD_Y], st[a, S_HEARD_Z]
-    O[O_HEARD_AGE] = _age(t, st[a, S_HEARD_T], 30.0)
+    O[O_HEARD_AGE] = _age(t, st[a, S_HEARD_T], sp.MEMORY_S)
     if st[a, S_INCOMING_T] > NEVER / 2:
         _put_bearing(O, O_INC_BEAR, yaw, st[a, S_INCOMING_DX], st[a, S_INCOMING_DY])
-    O[O_INC_AGE] = _age(t, st[a, S_INCOMING_T], 10.0)
+    O[O_INC_AGE] = _age(t, st[a, S_INCOMING_T], sp.RECENT_S)
     known = known_t > NEVER / 2
     if known:
-        _put_local(O, O_KNOWN_L, yaw, kx - x, ky - y, kz - z, 100.0)
+        _put_local(O, O_KNOWN_L, yaw, kx - x, ky - y, kz - z, sp.LOCAL_M)
         tz = ground_at(ground, cs, kx, ky) + EYE_HEIGHT[ST_STAND]
         O[O_KNOWN_LOS] = 1.0 if line_of_sight(top, cs, ex, ey, ez, kx, ky, tz) else 0.0
         if rx0 <= kx <= rx1 and ry0 <= ky <= ry1:
             O[O_SAME_REGION] = 1.0
-    O[O_KNOWN_AGE] = _age(t, known_t, 30.0)
+    O[O_KNOWN_AGE] = _age(t, known_t, sp.MEMORY_S)
     if known and abs(_wrap(math.atan2(ky - y, kx - x) - yaw)) <= 0.5 * prm[P_FOV]:
         O[O_IN_FOV] = 1.0
     for i in range(TRACK_LEN):
         if track[a, i, 2] > NEVER / 2:
             f, l = _local(yaw, track[a, i, 0] - x, track[a, i, 1] - y)
-            O[O_TRACK + 3 * i] = f / 100.0
-            O[O_TRACK + 3 * i + 1] = l / 100.0
-            O[O_TRACK + 3 * i + 2] = min((t - track[a, i, 2]) / 30.0, 1.0)
+            O[O_TRACK + 3 * i] = f / sp.LOCAL_M
+            O[O_TRACK + 3 * i + 1] = l / sp.LOCAL_M
+            O[O_TRACK + 3 * i + 2] = min((t - track[a, i, 2]) / sp.MEMORY_S, 1.0)
         else:
             O[O_TRACK + 3 * i + 2] = 1.0
     if world[W_FIGHT_START] >= 0:
-        O[O_COMBAT_T] = (t - world[W_FIGHT_START]) / 60.0
-    O[O_HEARD_COUNT] = st[a, S_HEARD_COUNT] / 10.0
+        O[O_COMBAT_T] = (t - world[W_FIGHT_START]) / sp.FIGHT_S
+    O[O_HEARD_COUNT] = st[a, S_HEARD_COUNT] / sp.ROUNDS_HEARD
 
 
 
@@ -254,10 +254,10 @@ def _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, E, ld
                 oh = obst_h2[gy, gx]
                 gh = ground2[gy, gx] - z
             else:
-                oh = 10.0  # beyond the edge reads as a wall
+                oh = sp.OBSTACLE_HEIGHT_M  # beyond the edge reads as a wall of full height
                 gh = 0.0
-            E[E_OBST_H + idx] = oh / 10.0
-            E[E_GROUND_H + idx] = gh / 5.0
+            E[E_OBST_H + idx] = oh / sp.OBSTACLE_HEIGHT_M
+            E[E_GROUND_H + idx] = gh / sp.GROUND_M
             sum_g += gh
             sum_g2 += gh * gh
             if oh > 0.3:
@@ -265,9 +265,9 @@ def _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, E, ld
             tallest = max(tallest, oh)
     n_local = LOCAL_GRID * LOCAL_GRID
     mean_g = sum_g / n_local
-    E[E_TERRAIN] = mean_g / 5.0
-    E[E_TERRAIN + 1] = math.sqrt(max(sum_g2 / n_local - mean_g * mean_g, 0.0)) / 5.0
-    E[E_TALLEST] = tallest / 10.0
+    E[E_TERRAIN] = mean_g / sp.GROUND_M
+    E[E_TERRAIN + 1] = math.sqrt(max(sum_g2 / n_local - mean_g * mean_g, 0.0)) / sp.GROUND_M
+    E[E_TALLEST] = tallest / sp.OBSTACLE_HEIGHT_M
     E[E_OCC] = occupied / n_local
     per_sector = sp.LIDAR_RAYS // sp.COVER_SECTORS
     for s in range(sp.COVER_SECTORS):
@@ -275,39 +275,39 @@ def _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, E, ld
         for i in range(s * per_sector, (s + 1) * per_sector):
             if lkind[i] > 0 and ldist[i] < sd:
                 sd, sh = ldist[i], lheight[i]
-        E[E_SECTORS + 2 * s] = sd / 50.0
-        E[E_SECTORS + 2 * s + 1] = sh / 5.0
+        E[E_SECTORS + 2 * s] = sd / sp.NEAR_M
+        E[E_SECTORS + 2 * s + 1] = sh / sp.GROUND_M
     if best_i >= 0:
         la = LIDAR_ANGLES[best_i]
-        E[E_NEAREST] = best_d * math.cos(la) / 50.0
-        E[E_NEAREST + 1] = best_d * math.sin(la) / 50.0
-        E[E_NEAREST + 2] = best_d / 50.0
-        E[E_NEAREST + 3] = lheight[best_i] / 5.0
+        E[E_NEAREST] = best_d * math.cos(la) / sp.NEAR_M
+        E[E_NEAREST + 1] = best_d * math.sin(la) / sp.NEAR_M
+        E[E_NEAREST + 2] = best_d / sp.NEAR_M
+        E[E_NEAREST + 3] = lheight[best_i] / sp.GROUND_M
         E[E_NEAREST_KIND + lkind[best_i] - 1] = 1.0
-        E[E_CLEAR] = best_d / 10.0
+        E[E_CLEAR] = best_d / sp.CLEARANCE_M
     else:
         E[E_CLEAR] = 1.0
-    E[E_IN_OPEN] = 1.0 if best_d > 10.0 else 0.0
+    E[E_IN_OPEN] = 1.0 if best_d > sp.CLEARANCE_M else 0.0
     # cover from the threat, as perception found it (sense_kernel)
     if st[a, S_COVER_FOUND] > 0:
         f, l = _local(yaw, st[a, S_COVER_X] - x, st[a, S_COVER_Y] - y)
         cd = math.sqrt(f * f + l * l)
-        E[E_COVER], E[E_COVER + 1], E[E_COVER + 2], E[E_COVER + 3] = f / 50.0, l / 50.0, cd / 50.0, 1.0
-    E[E_BOUNDS_L] = min(_edge_distance(x, y, cyaw, syaw, w, h) / 100.0, 1.0)
-    E[E_BOUNDS_L + 1] = min(_edge_distance(x, y, -syaw, cyaw, w, h) / 100.0, 1.0)
-    E[E_BOUNDS_L + 2] = min(_edge_distance(x, y, -cyaw, -syaw, w, h) / 100.0, 1.0)
-    E[E_BOUNDS_L + 3] = min(_edge_distance(x, y, syaw, -cyaw, w, h) / 100.0, 1.0)
+        E[E_COVER], E[E_COVER + 1], E[E_COVER + 2], E[E_COVER + 3] = f / sp.NEAR_M, l / sp.NEAR_M, cd / sp.NEAR_M, 1.0
+    E[E_BOUNDS_L] = min(_edge_distance(x, y, cyaw, syaw, w, h) / sp.LOCAL_M, 1.0)
+    E[E_BOUNDS_L + 1] = min(_edge_distance(x, y, -syaw, cyaw, w, h) / sp.LOCAL_M, 1.0)
+    E[E_BOUNDS_L + 2] = min(_edge_distance(x, y, -cyaw, -syaw, w, h) / sp.LOCAL_M, 1.0)
+    E[E_BOUNDS_L + 3] = min(_edge_distance(x, y, syaw, -cyaw, w, h) / sp.LOCAL_M, 1.0)
     _put_bearing(E, E_CENTRE, yaw, 0.5 * w - x, 0.5 * h - y)
-    E[E_REGION_B] = min(abs(x - rx0) / 100.0, 1.0)
-    E[E_REGION_B + 1] = min(abs(rx1 - x) / 100.0, 1.0)
-    E[E_REGION_B + 2] = min(abs(y - ry0) / 100.0, 1.0)
-    E[E_REGION_B + 3] = min(abs(ry1 - y) / 100.0, 1.0)
-    for k, ahead in enumerate((5.0, 10.0, 20.0)):
-        E[E_AHEAD_G + k] = (ground_at(ground, cs, x + cyaw * ahead, y + syaw * ahead) - z) / 5.0
+    E[E_REGION_B] = min(abs(x - rx0) / sp.LOCAL_M, 1.0)
+    E[E_REGION_B + 1] = min(abs(rx1 - x) / sp.LOCAL_M, 1.0)
+    E[E_REGION_B + 2] = min(abs(y - ry0) / sp.LOCAL_M, 1.0)
+    E[E_REGION_B + 3] = min(abs(ry1 - y) / sp.LOCAL_M, 1.0)
+    for k, ahead in enumerate(sp.GROUND_AHEAD_M):
+        E[E_AHEAD_G + k] = (ground_at(ground, cs, x + cyaw * ahead, y + syaw * ahead) - z) / sp.GROUND_M
     for k in range(NUM_KINDS):
         E[E_LIDAR_KINDS + k] = kind_count[k] / sp.LIDAR_RAYS
     E[E_OPEN] = n_open / sp.LIDAR_RAYS
-    E[E_AHEAD] = ldist[0] / 50.0
+    E[E_AHEAD] = ldist[0] / sp.NEAR_M
 
 
 @njit(cache=True)

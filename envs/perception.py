@@ -99,7 +99,7 @@ def _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, L, ldist, lki
         lheight[i] = ht - ground_at(ground, cs, x + dx * d, y + dy * d) if kd > 0 else 0.0
         L[i, 0] = min(d / lr, 1.0)
         L[i, 1] = 1.0 if kd == -1 else (kd / LIDAR_KIND_SCALE if kd > 0 else 0.0)
-        L[i, 2] = _clip(lheight[i] / 10.0, 0.0, 1.0)
+        L[i, 2] = _clip(lheight[i] / sp.OBSTACLE_HEIGHT_M, 0.0, 1.0)
 
 
 @njit(cache=True)

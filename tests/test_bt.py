@@ -11,7 +11,7 @@ import pytest
 from envs import AGENTS, parallel_env
 from envs import sim
 from envs import spaces as sp
-from league.bt import BRANCHES, LEVEL_NAMES, BTLevel, load_level, make_level
+from league.bt import BRANCHES, LEVEL_NAMES, BTLevel, ExpertTree, load_level, make_level
 from league.match import play_matches
 from league.players import BTPlayer, make_player_factory
 
@@ -184,6 +184,30 @@ def test_one_bt_tick_takes_well_under_a_millisecond(small_arena):
         player.act(o)
     per_tick = (time.perf_counter() - t0) / len(observations)
     assert per_tick < 1e-3, f"{1e6 * per_tick:.0f} us per tick"
+
+
+# -- the percept: the observation decoded with the arena's own scales ---------------
+
+
+def test_a_tree_decodes_the_observation_of_a_non_default_arena_with_that_arenas_scales():
+    """Lidar distances are / the lidar range and the view's pitch / the pitch limit: a tree told its
+    arena reads metres and degrees; one that assumes the default arena misreads both."""
+    env = scenario(flat_map([box("wall", 20.0, 40.0, 0.3, 6.0, 3.0)]), lidar_range=25.0,
+                   combatant={"pitch_limit_deg": 45.0})
+    env.core.place(0, 10.0, 40.0, yaw=0.0, pitch=math.radians(20.0))
+    observation = noop_step(env)["player_0"]
+    wall_m = 20.0 - 0.3 - 10.0  # ray 0 points straight ahead at the wall's face
+    told, assumed = ExpertTree(load_level("bt_static"), arena=env.config), ExpertTree(load_level("bt_static"))
+    for tree in (told, assumed):
+        tree.reset(0)
+        tree.tick(observation)
+    percept = told.ctx.percept
+    assert percept.pitch_deg == pytest.approx(20.0, abs=0.01)
+    assert percept.lidar[0, 0] * percept.lidar_range_m == pytest.approx(wall_m, abs=0.5)
+    assert percept.ray_clearance()[0] <= wall_m + 0.5
+    default = assumed.ctx.percept
+    assert default.pitch_deg == pytest.approx(20.0 * 60.0 / 45.0, abs=0.01)
+    assert default.lidar[0, 0] * default.lidar_range_m == pytest.approx(wall_m * 40.0 / 25.0, abs=1.0)
 
 
 # -- scenarios: the tree's choices --------------------------------------------------

@@ -1,5 +1,8 @@
 """The spaces module is the paper's table 1, exactly."""
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -58,3 +61,39 @@ def test_docs_spaces_md_is_generated_from_this_module():
     from pathlib import Path
     doc = Path(__file__).resolve().parents[1] / "docs" / "spaces.md"
     assert doc.read_text() == sp.markdown() + "\n", "run: python -m envs.spaces > docs/spaces.md"
+
+
+def test_every_scale_is_a_number_or_an_arena_scale():
+    arena = sp.arena_scales()
+    for table in (sp.BASIC, sp.OPPONENT, sp.ENV):
+        for slot in table.slots:
+            assert len(slot.scales()) == slot.size, (table.part, slot.name)
+            for scale in slot.scales():
+                if isinstance(scale, str):
+                    assert getattr(arena, scale) > 0, (table.part, slot.name, scale)
+                else:
+                    assert scale is None or scale > 0, (table.part, slot.name, scale)
+            # a meaning that divides by a number names the number the slot carries
+            for number in re.findall(r"/ (\d+(?:\.\d+)?)", slot.meaning):
+                assert float(number) in slot.scales(), (table.part, slot.name, number)
+
+
+def test_scales_are_written_in_spaces_py_only():
+    """The encoder and the behaviour trees' decoder divide and multiply by envs.spaces' names, never by a
+    number of their own (halves and doubles of the map's [-1, 1] scaling aside)."""
+    root = Path(__file__).resolve().parents[1]
+    literal = re.compile(r"/\s*(\d+\.\d*)|(?<![\w.])(\d+\.\d*)\s*\*(?!\*)")
+    for name in ("envs/observation.py", "envs/perception.py", "league/bt/percept.py"):
+        for number, line in ((a or b, line) for line in (root / name).read_text().splitlines()
+                             for a, b in literal.findall(line)):
+            assert float(number) in (0.5, 2.0), f"{name}: {line.strip()!r} scales by {number}; name it in envs/spaces.py"
+
+
+def test_arena_scales_follow_the_arena_config():
+    from envs.config import ArenaConfig
+
+    config = ArenaConfig(lidar_range=25.0)
+    config.combatant.pitch_limit_deg = 45.0
+    scales = sp.arena_scales(config)
+    assert (scales.lidar_range_m, scales.pitch_limit_deg) == (25.0, 45.0)
+    assert sp.arena_scales() == sp.arena_scales(ArenaConfig())

@@ -20,6 +20,7 @@ import py_trees
 from py_trees.common import Status
 
 from envs import spaces as sp
+from envs.config import ArenaConfig
 from league.bt.command import PITCH_STEPS, YAW_STEPS, Command, nearest_step, wrap_deg
 from league.bt.levels import PART_NAMES, BTLevel
 from league.bt.percept import Percept
@@ -74,9 +75,10 @@ class Memory:
 class TreeContext:
     """Shared by every leaf of one tree."""
 
-    def __init__(self, level: BTLevel, decision_hz: float):
+    def __init__(self, level: BTLevel, decision_hz: float, arena: ArenaConfig | None = None):
         self.level = level
         self.decision_hz = decision_hz
+        self.scales = sp.arena_scales(arena)  # the observation's arena-dependent scales, decoded each tick
         self.rng = np.random.default_rng(0)
         self.memory = Memory()
         self.steering = Steering(decision_hz, self.rng)
@@ -96,7 +98,7 @@ class TreeContext:
         """Start a tick: decode the observation and update what perception remembers."""
         m, lv = self.memory, self.level
         m.tick += 1
-        p = self.percept = Percept(observation)
+        p = self.percept = Percept(observation, self.scales)
         self.command = Command()
         if p.visible:
             if m.tick - m.last_visible > self.ticks(REACQUIRE_S):

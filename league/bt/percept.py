@@ -1,7 +1,8 @@
 """What a behaviour tree knows in one tick: its own observation, decoded.
 
-Every slot is read by name through ``envs.spaces``; nothing here sees the
-opponent's hidden state. Positions are local (forward, left) metres, angles
+Every slot is read by name through ``envs.spaces`` and multiplied back by the
+scale ``envs.spaces`` gives it, the arena's own where the scale is the arena's
+(``ArenaScales``); nothing here sees the opponent's hidden state. Positions are local (forward, left) metres, angles
 degrees, ages seconds (30 s meaning "never or long ago", where the
 observation saturates).
 """
@@ -13,19 +14,14 @@ import math
 import numpy as np
 
 from envs import spaces as sp
-from envs.config import ArenaConfig, CombatantConfig
 
 _B, _O, _E = sp.BASIC.offset, sp.OPPONENT.offset, sp.ENV.offset
-# The pitch slot of basic.view is pitch / pitch limit; the limit is the arena's.
-PITCH_LIMIT_DEG = CombatantConfig().pitch_limit_deg
-AGE_NEVER = 30.0
+AGE_NEVER = sp.MEMORY_S  # a memory's age saturates there: never seen, or long ago
 # lidar ray i points at local angle 360 * i / LIDAR_RAYS degrees
 RAY_DEG = 360.0 / sp.LIDAR_RAYS
 # the clearance of a direction is the nearest lidar hit within +-10 degrees of it
 _HALF_WINDOW = int(round(10.0 / RAY_DEG))
 _WINDOW = (np.arange(sp.LIDAR_RAYS)[:, None] + np.arange(-_HALF_WINDOW, _HALF_WINDOW + 1)[None, :]) % sp.LIDAR_RAYS
-# lidar distances are / the lidar range; the range is the arena's
-LIDAR_RANGE_M = ArenaConfig().lidar_range
 
 
 class Percept:
@@ -38,23 +34,25 @@ class Percept:
         "incoming_deg", "incoming_age", "since_hit", "under_fire",
         "cover_found", "cover_f", "cover_l", "cover_distance", "sector_distance", "sector_height",
         "clearance", "region_position", "region_bounds", "yaw_sin", "yaw_cos", "displacement", "blocked",
-        "lidar", "clearance_by_ray", "masks", "navigating",
+        "lidar", "lidar_range_m", "clearance_by_ray", "masks", "navigating",
     )
 
-    def __init__(self, observation: dict):
+    def __init__(self, observation: dict, scales: sp.ArenaScales):
+        """``scales``: the arena's (``envs.spaces.arena_scales(config)``) that encoded the observation."""
         b = observation["basic"].tolist()
         o = observation["opponent"].tolist()
         e = observation["env"].tolist()
         self.masks = observation["head_masks"]
         self.lidar = observation["lidar"]
+        self.lidar_range_m = scales.lidar_range_m
         self.visible = o[_O("visible")] > 0.5
         pv = _O("part_visible")
         self.part_visible = (o[pv] > 0.5, o[pv + 1] > 0.5, o[pv + 2] > 0.5)
         ae = _O("part_aim_error")
-        self.part_aim_error = tuple((10.0 * o[ae + 2 * k], 10.0 * o[ae + 2 * k + 1]) for k in range(3))
+        self.part_aim_error = tuple((sp.ANGLE_DEG * o[ae + 2 * k], sp.ANGLE_DEG * o[ae + 2 * k + 1]) for k in range(3))
         pd = _O("part_distance")
-        self.part_distance = (300.0 * o[pd], 300.0 * o[pd + 1], 300.0 * o[pd + 2])
-        self.distance = 300.0 * o[_O("distance")]
+        self.part_distance = (sp.FAR_M * o[pd], sp.FAR_M * o[pd + 1], sp.FAR_M * o[pd + 2])
+        self.distance = sp.FAR_M * o[_O("distance")]
         bs = _O("bearing")
         self.bearing_deg = math.degrees(math.atan2(o[bs], o[bs + 1]))
 
@@ -67,38 +65,38 @@ class Percept:
                                                                    else sp.POSTURE_STAND)
         self.ads = b[_B("ads")] > 0.5
         rc = _B("recoil")
-        self.recoil = (10.0 * b[rc], 10.0 * b[rc + 1])
+        self.recoil = (sp.ANGLE_DEG * b[rc], sp.ANGLE_DEG * b[rc + 1])
         vw = _B("view")
         self.yaw_sin, self.yaw_cos = b[vw], b[vw + 1]
-        self.pitch_deg = b[vw + 2] * PITCH_LIMIT_DEG
-        self.since_hit = 10.0 * b[_B("since_hit_taken")]
+        self.pitch_deg = b[vw + 2] * scales.pitch_limit_deg
+        self.since_hit = sp.RECENT_S * b[_B("since_hit_taken")]
         self.under_fire = b[_B("under_fire")] > 0.5
         dp = _B("displacement")
-        self.displacement = (b[dp], b[dp + 1])  # the last step's actual move, forward, left metres
+        self.displacement = (sp.DISPLACEMENT_M * b[dp], sp.DISPLACEMENT_M * b[dp + 1])  # the last step's actual move, forward, left metres
         self.blocked = b[_B("blocked")] > 0.5
         self.navigating = b[_B("navmesh")] > 0.5  # the env walks us along a navmesh path
 
         self.known_age = AGE_NEVER * o[_O("known_age")]
         self.known = self.known_age < AGE_NEVER
         kl = _O("known_local")
-        self.known_f, self.known_l = 100.0 * o[kl], 100.0 * o[kl + 1]
+        self.known_f, self.known_l = sp.LOCAL_M * o[kl], sp.LOCAL_M * o[kl + 1]
         self.known_in_sight = o[_O("known_in_sight")] > 0.5
         self.heard_age = AGE_NEVER * o[_O("heard_age")]
         self.seen_age = AGE_NEVER * o[_O("last_seen_age")]
         ib = _O("incoming_bearing")
         self.incoming_deg = math.degrees(math.atan2(o[ib], o[ib + 1]))
-        self.incoming_age = 10.0 * o[_O("incoming_age")]
+        self.incoming_age = sp.RECENT_S * o[_O("incoming_age")]
 
         cv = _E("cover_from_threat")
         self.cover_found = e[cv + 3] > 0.5
-        self.cover_f, self.cover_l, self.cover_distance = 50.0 * e[cv], 50.0 * e[cv + 1], 50.0 * e[cv + 2]
+        self.cover_f, self.cover_l, self.cover_distance = sp.NEAR_M * e[cv], sp.NEAR_M * e[cv + 1], sp.NEAR_M * e[cv + 2]
         cs = _E("cover_by_sector")
-        self.sector_distance = tuple(50.0 * e[cs + 2 * s] for s in range(sp.COVER_SECTORS))
-        self.sector_height = tuple(5.0 * e[cs + 2 * s + 1] for s in range(sp.COVER_SECTORS))
-        self.clearance = 10.0 * e[_E("clearance")]
+        self.sector_distance = tuple(sp.NEAR_M * e[cs + 2 * s] for s in range(sp.COVER_SECTORS))
+        self.sector_height = tuple(sp.GROUND_M * e[cs + 2 * s + 1] for s in range(sp.COVER_SECTORS))
+        self.clearance = sp.CLEARANCE_M * e[_E("clearance")]
         self.region_position = (b[_B("region_position")], b[_B("region_position") + 1])
         rb = _E("region_bounds")
-        self.region_bounds = tuple(100.0 * e[rb + k] for k in range(4))  # west, east, south, north, capped 100 m
+        self.region_bounds = tuple(sp.LOCAL_M * e[rb + k] for k in range(4))  # west, east, south, north, capped
         self.clearance_by_ray = None  # filled on demand by steering
 
     # -- derived -------------------------------------------------------------
@@ -123,5 +121,5 @@ class Percept:
     def ray_clearance(self) -> np.ndarray:
         """Per lidar ray direction, metres to the nearest hit within +-10 degrees of it."""
         if self.clearance_by_ray is None:
-            self.clearance_by_ray = self.lidar[:, 0][_WINDOW].min(axis=1) * LIDAR_RANGE_M
+            self.clearance_by_ray = self.lidar[:, 0][_WINDOW].min(axis=1) * self.lidar_range_m
         return self.clearance_by_ray

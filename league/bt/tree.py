@@ -25,6 +25,7 @@ from py_trees.common import ParallelPolicy, Status
 from py_trees.composites import Parallel, Selector, Sequence
 
 from envs import spaces as sp
+from envs.config import ArenaConfig
 from league.bt.behaviours import (AimAtPart, ChaseKnownPosition, CoverFound, EnemyInFight, FightingStance,
                                   FireInBursts, Hold, HoldCoverWhileReloading, Hurt, NeedsReload, Patrol,
                                   SearchArea, StartReload, TakeCover, TrailFresh, TrailWarm, TreeContext)
@@ -62,11 +63,14 @@ def build_tree(ctx: TreeContext) -> Selector:
 
 
 class ExpertTree:
-    """One behaviour tree of a level: observation in, nine heads out."""
+    """One behaviour tree of a level: observation in, nine heads out.
 
-    def __init__(self, level: BTLevel, decision_hz: float = 10.0):
+    ``arena``: the config of the arena whose observations it reads (their scales depend on it, e.g. the
+    lidar range and the pitch limit); the default arena when None."""
+
+    def __init__(self, level: BTLevel, decision_hz: float = 10.0, arena: ArenaConfig | None = None):
         self.level = level
-        self.ctx = TreeContext(level, decision_hz)
+        self.ctx = TreeContext(level, decision_hz, arena)
         self.root = build_tree(self.ctx)
         self._action = np.empty(sp.NUM_HEADS, dtype=np.int64)
 
@@ -85,12 +89,3 @@ class ExpertTree:
         """Name of the top-level branch that acted on the last tick."""
         child = self.root.current_child
         return child.name if child is not None else ""
-
-    @property
-    def active_behaviour(self) -> str:
-        """Name of the deepest running behaviour of the last tick (py_trees' tip)."""
-        tip = self.root.tip()
-        return tip.name if tip is not None else ""
-
-    def ascii(self) -> str:
-        return py_trees.display.ascii_tree(self.root)
