@@ -460,9 +460,6 @@ class ArenaCore:
         alive = self.state[:, S_ALIVE] > 0
         return int(np.flatnonzero(alive)[0]) if alive.sum() == 1 else None
 
-    def shot_events(self, a: int) -> list[dict]:
-        return [dict(zip(SHOT_FIELDS, row.tolist())) for row in self.shots[a, : self.n_shots[a]]]
-
 
 def _pool_local_grids(top: np.ndarray, ground: np.ndarray, k: int):
     """Tallest obstacle height and mean ground over k x k blocks of cells."""

@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from league.cli import check_train_overrides, live_console, next_commands, shown_path, train_usage
 
-if TYPE_CHECKING:  # imported where used: --help and a misspelt key answer before torch loads
+if TYPE_CHECKING:  # imported where used: --help and a misspelt key answer before the schema's arena (numba) loads
     from league.train.config import TrainConfig
 
 log = logging.getLogger("league.run")
@@ -195,7 +195,7 @@ def _print_closing_lines(config: TrainConfig, run_dir: Path, extension: str | No
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def _train_program(cfg: DictConfig) -> None:
-    from league.train.config import ConfigError  # after hydra has parsed the command line: torch takes a while
+    from league.train.config import ConfigError  # loaded by main() already; here to keep this module's top light
 
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
