@@ -16,6 +16,12 @@ from typing import Any, Optional
 MAX_OBSTACLE_DENSITY = 10.0
 
 
+def bad_value(key: str, value: Any, expected: str) -> str:
+    """The one wording of a failed config check (the arena's, the model's, the training program's): the
+    key, the value it has and what was expected."""
+    return f"{key}={value!r}, expected {expected}"
+
+
 @dataclass
 class RewardWeights:
     """Weight of every reward term; each weighted term is reported apart in ``info``."""
@@ -145,7 +151,7 @@ class ArenaConfig:
     def validate(self) -> "ArenaConfig":
         def need(ok: bool, key: str, expected: str):
             if not ok:
-                raise ValueError(f"env config: {key}={getattr_path(self, key)!r}, expected {expected}")
+                raise ValueError(f"env config: {bad_value(key, getattr_path(self, key), expected)}")
 
         w, h = self.map_size
         need(len(self.map_size) == 2 and w > 0 and h > 0 and math.isfinite(w * h), "map_size",
@@ -215,35 +221,39 @@ def getattr_path(obj: Any, dotted: str) -> Any:
 def _coerce(value: Any, annotation: Any, key: str) -> Any:
     """The value as the annotated type, or a ValueError naming the key."""
     text = str(annotation)
+
+    def bad(expected: str) -> ValueError:
+        return ValueError(f"env config: {bad_value(key, value, expected)}")
+
     if value is None:
         if "Optional" in text or "None" in text:
             return None
-        raise ValueError(f"env config: {key} may not be None (expected {text})")
+        raise bad(text)
     if "tuple" in text:
         try:
             items = tuple(float(v) for v in value)
         except (TypeError, ValueError):
-            raise ValueError(f"env config: {key}={value!r}, expected a pair of numbers") from None
+            raise bad("a pair of numbers") from None
         if len(items) != 2:
-            raise ValueError(f"env config: {key}={value!r}, expected a pair of numbers")
+            raise bad("a pair of numbers")
         return items
     if "bool" in text:
         if not isinstance(value, bool):
-            raise ValueError(f"env config: {key}={value!r}, expected true or false")
+            raise bad("true or false")
         return value
     if "int" in text:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not float(value).is_integer():
-            raise ValueError(f"env config: {key}={value!r}, expected an integer")
+            raise bad("an integer")
         return int(value)
     if "float" in text:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"env config: {key}={value!r}, expected a number")
+            raise bad("a number")
         if not math.isfinite(value):
-            raise ValueError(f"env config: {key}={value!r}, expected a finite number")
+            raise bad("a finite number")
         return float(value)
     if "str" in text:
         if not isinstance(value, str):
-            raise ValueError(f"env config: {key}={value!r}, expected a string")
+            raise bad("a string")
         return value
     return value
 
@@ -259,7 +269,7 @@ def _apply(target: Any, overrides: dict[str, Any], prefix: str) -> None:
             if dataclasses.is_dataclass(value):
                 value = dataclasses.asdict(value)
             if not isinstance(value, dict):
-                raise ValueError(f"env config: {name} expects a mapping of its keys, got {value!r}")
+                raise ValueError(f"env config: {bad_value(name, value, 'a mapping of its keys')}")
             _apply(current, dict(value), f"{name}.")
         else:
             setattr(target, key, _coerce(value, fields[key].type, name))

@@ -1,8 +1,9 @@
 """Sizes of the policy network: the dataclass that ``conf/model/*.yaml`` mirrors.
 
-A later hydra config registers ``ModelConfig`` as the schema of the ``model``
-group; until then :func:`load_model_config` reads a yaml file through the same
-schema, so a misspelt or unknown key is an error that names it.
+The training program's hydra config types its ``model`` group by ``ModelConfig``
+(``league.train.config.TrainConfig``); outside it, :func:`load_model_config`
+reads a yaml file through the same schema, so a misspelt or unknown key is an
+error that names it.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from typing import Any, List, Mapping
 
 from omegaconf import OmegaConf
 
+from envs.config import bad_value
 from envs.spaces import LIDAR_SHAPE
 
 # Each lidar convolution halves the ring (stride 2), so the ring length must
@@ -51,19 +53,24 @@ class ModelConfig:
     action_rules: bool = True
 
     def __post_init__(self) -> None:
+        def need(ok: bool, key: str, expected: str) -> None:
+            if not ok:
+                raise ValueError(f"model config: {bad_value(key, getattr(self, key), expected)}")
+
         for f in fields(self):
-            value = getattr(self, f.name)
             if f.name == "action_rules":
                 continue
-            values = value if isinstance(value, (list, tuple)) else [value]
-            if not values or any(not isinstance(v, int) or v <= 0 for v in values):
-                raise ValueError(f"model config: {f.name} must be positive integers, got {value!r}")
-        rays = LIDAR_SHAPE[0]
-        if rays % LIDAR_STRIDE ** len(self.lidar_channels):
-            raise ValueError(
-                f"model config: lidar_channels has {len(self.lidar_channels)} layers of stride "
-                f"{LIDAR_STRIDE}, which does not divide the {rays} lidar rays"
-            )
+            value = getattr(self, f.name)
+            if isinstance(value, (list, tuple)):
+                need(len(value) > 0 and all(isinstance(v, int) and v > 0 for v in value), f.name,
+                     "a non-empty list of positive integers")
+            else:
+                need(isinstance(value, int) and value > 0, f.name, "a positive integer")
+        rays, layers = LIDAR_SHAPE[0], 0
+        while rays % LIDAR_STRIDE ** (layers + 1) == 0:
+            layers += 1
+        need(len(self.lidar_channels) <= layers, "lidar_channels",
+             f"at most {layers} layers (each of stride {LIDAR_STRIDE} halves the {rays} lidar rays, which must stay whole)")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> "ModelConfig":

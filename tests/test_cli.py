@@ -89,7 +89,7 @@ def test_a_config_error_found_after_hydra_removes_the_run_directory_it_made(tmp_
     code, output = _run("league.run", "+experiment=smoke", "algo.gamma=1.5", f"hydra.run.dir={experiment_dir / 'run'}",
                         timeout=60)
     assert code == 2
-    assert "config error: algo.gamma=1.5: expected in (0, 1]" in output
+    assert "config error: algo.gamma=1.5, expected in (0, 1]" in output
     assert not experiment_dir.exists() and (tmp_path / "outputs").is_dir()
 
 

@@ -94,7 +94,14 @@ def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
     ("model.lidar_channels=[4,4,4,4,4]", "lidar_channels"),
     ("device=tpu", "device"),
     ("algo.mode=impala", "algo.mode"),
-    ("algo.vtrace_c_clip=0", "algo.vtrace_rho_clip"),
+    ("algo.vtrace_c_clip=0", "algo.vtrace_c_clip=0"),
+    ("algo.vtrace_rho_clip=0", "algo.vtrace_rho_clip=0"),
+    ("algo.lr_final=-1", "algo.lr_final=-1"),
+    ("algo.lr=0", "algo.lr=0"),
+    (("collector.backend=ray", "collector.ray_cpus_per_worker=0"), "collector.ray_cpus_per_worker=0"),
+    (("collector.backend=ray", "collector.ray_num_cpus=-1"), "collector.ray_num_cpus=-1"),
+    ("league.bt=-0.5", "league.bt=-0.5"),
+    ("league.pfsp_weighting=steep", "league.pfsp_weighting='steep'"),
     ("collector.backend=slurm", "collector.backend"),
     (("collector.workers=0", "algo.mode=async"), "collector.workers"),
     (("collector.workers=0", "collector.backend=ray"), "collector.workers"),
@@ -114,14 +121,92 @@ def test_asking_for_a_gpu_where_there_is_none_is_a_config_error():
         to_train_config(_compose("device=cuda"))
 
 
-def test_the_algo_groups_base_file_holds_the_schemas_defaults():
-    """conf/algo/ppo.yaml is AlgoConfig's defaults, key for key (fast and impala are deltas on it)."""
-    from league.train.config import AlgoConfig
+# The conf/ files repeat values of the schemas (league.train.config.TrainConfig and the dataclasses it
+# holds), which is what lets their comments explain every key where it is set. A repeat must agree
+# with the schema, or the yaml silently overrides a changed default; these tests hold the two together.
+#
+# Each group's default option (conf/config.yaml's defaults list) is a commented copy of its schema's
+# defaults, and so is the league source's base option that bt_curriculum and curriculum build on.
+SCHEMA_COPIES = ("env/default", "model/default", "algo/ppo", "collector/default", "league/mirror", "logger/default",
+                 "league/league")
+# Where one of them differs from the schema's default on purpose, "group/option.yaml: key": why.
+DELIBERATE_DIFFERENCES = {
+    "league/league.yaml: source": "the option's purpose: matchmaking over the run's league store",
+}
+# Keys that another option sets to the value it already has from what it is laid on (its base option, or
+# the schema), as "group/option.yaml: key": spelt out for their comments, not to change anything.
+DOCUMENTED_REPEATS = {
+    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip"},
+    "collector/ray.yaml": {"ray_address", "ray_num_cpus", "ray_cpus_per_worker"},
+    "league/bt_curriculum.yaml": {"curriculum_threshold", "curriculum_demote_below", "eval_every",
+                                  "min_evaluations", "eval_matches"},
+    "league/curriculum.yaml": {"min_evaluations", "eval_matches"},
+    **{f"league/{name}.yaml": {"source", "regions"} for name in ("bt_easy", "easy", "mirror", "mixed", "random")},
+}
+SCHEMA_GROUPS = ("env", "model", "algo", "collector", "league", "logger")
 
-    ppo = OmegaConf.to_container(OmegaConf.load(CONF / "algo" / "ppo.yaml"))
-    defaults = dataclasses.asdict(AlgoConfig())
-    assert {key: defaults[key] for key in ppo} == ppo
-    assert to_train_config(_compose()).algo == AlgoConfig()
+
+def _flat(values: dict, prefix: str = "") -> dict:
+    """Nested mappings as dotted keys (lists stay whole: a list option replaces the list)."""
+    out = {}
+    for key, value in values.items():
+        if isinstance(value, dict) and value:
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def _option(group: str, option: str) -> tuple[dict, dict]:
+    """(the keys the option file sets, as it reads them; what it is laid on: its base option or the schema)."""
+    schema = OmegaConf.structured(TrainConfig)[group]
+    raw = OmegaConf.to_container(OmegaConf.load(CONF / group / f"{option}.yaml"))
+    bases = [b for b in raw.pop("defaults", []) if b != "_self_"]
+    under = schema
+    if bases:
+        with initialize_config_dir(config_dir=str(CONF / group), version_base="1.3"):
+            under = OmegaConf.merge(schema, compose(config_name=bases[0]))
+    laid = _flat(OmegaConf.to_container(OmegaConf.merge(under, raw)))
+    return {key: laid[key] for key in _flat(raw)}, _flat(OmegaConf.to_container(under))
+
+
+def _default_options() -> dict[str, str]:
+    entries = OmegaConf.to_container(OmegaConf.load(CONF / "config.yaml"))["defaults"]
+    return {group: option for entry in entries if isinstance(entry, dict) for group, option in entry.items()}
+
+
+def test_the_default_options_are_the_schema_copies():
+    assert {f"{group}/{option}" for group, option in _default_options().items() if group in SCHEMA_GROUPS} \
+        <= set(SCHEMA_COPIES)
+
+
+@pytest.mark.parametrize("path", SCHEMA_COPIES)
+def test_a_schema_copy_holds_the_schemas_defaults(path):
+    """Every value the option sets is the schema's default, or a deliberate difference listed above."""
+    sets, schema = _option(*path.split("/"))
+    differences = {f"{path}.yaml: {key}": (value, schema[key]) for key, value in sets.items() if value != schema[key]}
+    assert set(differences) == {k for k in DELIBERATE_DIFFERENCES if k.startswith(f"{path}.yaml: ")}, \
+        f"conf/{path}.yaml differs from the schema's defaults (yaml, schema): {differences}"
+
+
+def test_the_programs_own_keys_in_config_yaml_are_the_schemas_defaults():
+    top = OmegaConf.to_container(OmegaConf.load(CONF / "config.yaml"))
+    defaults = dataclasses.asdict(TrainConfig())
+    own = {key: value for key, value in top.items() if key not in ("defaults", "hydra")}
+    assert own == {key: defaults[key] for key in own}
+    composed = to_train_config(_compose())
+    assert all(getattr(composed, group) == getattr(TrainConfig(), group) for group in SCHEMA_GROUPS if group != "env")
+    assert dataclasses.asdict(composed.env) == dataclasses.asdict(TrainConfig().env)
+
+
+@pytest.mark.parametrize("path", [f"{g}/{p.stem}" for g in SCHEMA_GROUPS for p in sorted((CONF / g).glob("*.yaml"))])
+def test_an_option_sets_only_what_it_changes_or_a_documented_repeat(path):
+    if path in SCHEMA_COPIES:
+        return  # a whole commented copy of the schema's defaults, held to them above
+    sets, under = _option(*path.split("/"))
+    repeats = {key for key, value in sets.items() if key in under and value == under[key]}
+    assert repeats == DOCUMENTED_REPEATS.get(f"{path}.yaml", set()), \
+        f"conf/{path}.yaml sets keys to the values they already have: {sorted(repeats)}"
 
 
 def test_per_head_entropy_multipliers_merge_by_head_on_the_command_line():

@@ -22,11 +22,11 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from envs.config import ArenaConfig, make_config
+from envs.config import ArenaConfig, bad_value, make_config
 from envs.spaces import HEAD_NAMES
 from models.config import ModelConfig
 from league.bt import load_level
-from league.matchmaking import OpponentMix
+from league.matchmaking import PFSP_WEIGHTINGS
 
 
 class ConfigError(ValueError):
@@ -114,7 +114,8 @@ class CurriculumStage:
 
 @dataclass
 class LeagueConfig:
-    """Who the learner plays (``conf/league/*.yaml``); the league issue adds matchmaking here."""
+    """Who the learner plays (``conf/league/*.yaml``): a fixed mix of opponents (source fixed) or
+    matchmaking over the run's league store (source league: the shares, PFSP and curriculum keys below)."""
 
     source: str = "fixed"  # the OpponentSource class in league.train.opponents.SOURCES
     opponents: List[OpponentEntry] = field(default_factory=lambda: [OpponentEntry()])
@@ -221,7 +222,7 @@ def register_schema() -> None:
 
 def _need(ok: bool, key: str, value: Any, expected: str) -> None:
     if not ok:
-        raise ConfigError(f"{key}={value!r}: expected {expected}")
+        raise ConfigError(bad_value(key, value, expected))
 
 
 def to_train_config(cfg: DictConfig | dict, checked: bool = True) -> TrainConfig:
@@ -261,8 +262,8 @@ def _check_stage(stage: CurriculumStage, key: str) -> None:
         try:
             base = load_level(stage.opponent)
         except ValueError as err:
-            raise ConfigError(f"{key}.opponent={stage.opponent!r}: expected {RANDOM_OPPONENT} or a BT level; {err}") \
-                from None
+            expected = f"{RANDOM_OPPONENT} or a BT level ({err})"
+            raise ConfigError(bad_value(f"{key}.opponent", stage.opponent, expected)) from None
     d = stage.spawn_distance
     _need(d is None or (len(d) == 2 and all(finite(v) for v in d) and 0 < d[0] <= d[1]), f"{key}.spawn_distance",
           d, "null (the arena's) or [min, max] metres with 0 < min <= max")
@@ -279,7 +280,7 @@ def _check_stage(stage: CurriculumStage, key: str) -> None:
         try:
             dataclasses.replace(base, **{knob: float(value)}).validate()
         except ValueError as err:
-            raise ConfigError(f"{key}.{knob}={value!r}: {err}") from None
+            raise ConfigError(bad_value(f"{key}.{knob}", value, f"a value the level accepts ({err})")) from None
 
 
 def check(config: TrainConfig) -> None:
@@ -303,13 +304,14 @@ def check(config: TrainConfig) -> None:
     _need(a.sequence_length >= 1, "algo.sequence_length", a.sequence_length, ">= 1")
     _need(a.minibatch_size >= a.sequence_length and a.minibatch_size % a.sequence_length == 0,
           "algo.minibatch_size", a.minibatch_size, f"a multiple of algo.sequence_length ({a.sequence_length})")
-    _need(a.lr > 0 and a.lr_final >= 0, "algo.lr", (a.lr, a.lr_final), "lr > 0 and lr_final >= 0")
+    _need(a.lr > 0, "algo.lr", a.lr, "> 0")
+    _need(a.lr_final >= 0, "algo.lr_final", a.lr_final, ">= 0")
     _need(a.lr_schedule in ("constant", "linear", "cosine"), "algo.lr_schedule", a.lr_schedule,
           "constant, linear or cosine")
     _need(a.max_grad_norm > 0, "algo.max_grad_norm", a.max_grad_norm, "> 0")
     _need(a.mode in ("sync", "async"), "algo.mode", a.mode, "sync or async")
-    _need(a.vtrace_rho_clip > 0 and a.vtrace_c_clip > 0, "algo.vtrace_rho_clip", (a.vtrace_rho_clip, a.vtrace_c_clip),
-          "both V-trace clips > 0")
+    for key in ("vtrace_rho_clip", "vtrace_c_clip"):
+        _need(getattr(a, key) > 0, f"algo.{key}", getattr(a, key), "> 0")
     _need(a.mode == "sync" or c.workers >= 1, "collector.workers", c.workers,
           ">= 1 with algo.mode=async (collection runs ahead in worker processes)")
     _need(c.workers >= 0, "collector.workers", c.workers, ">= 0 (0: collect in the learner process)")
@@ -318,12 +320,13 @@ def check(config: TrainConfig) -> None:
     _need(c.backend in ("process", "ray"), "collector.backend", c.backend, "process or ray")
     if c.backend == "ray":
         _need(c.workers >= 1, "collector.workers", c.workers, ">= 1 with collector.backend=ray")
-        _need(c.ray_num_cpus >= 0 and c.ray_cpus_per_worker > 0, "collector.ray_num_cpus",
-              (c.ray_num_cpus, c.ray_cpus_per_worker), "ray_num_cpus >= 0 and ray_cpus_per_worker > 0")
+        _need(c.ray_num_cpus >= 0, "collector.ray_num_cpus", c.ray_num_cpus, ">= 0 (0: every core)")
+        _need(c.ray_cpus_per_worker > 0, "collector.ray_cpus_per_worker", c.ray_cpus_per_worker, "> 0")
         try:
             import ray  # noqa: F401 - an optional extra
         except ImportError:
-            raise ConfigError("collector.backend='ray' needs Ray: pip install -e '.[ray]'") from None
+            raise ConfigError(bad_value("collector.backend", c.backend, "Ray installed: pip install -e '.[ray]'")) \
+                from None
     _need(c.total_frames >= config.frames_per_batch, "collector.total_frames", c.total_frames,
           f"at least one batch ({config.frames_per_batch} frames)")
     _need(g.source in SOURCES, "league.source", g.source, f"one of {sorted(SOURCES)}")
@@ -336,7 +339,7 @@ def check(config: TrainConfig) -> None:
             try:
                 load_level(entry.name)
             except ValueError as err:
-                raise ConfigError(f"{key}.name={entry.name!r}: {err}") from None
+                raise ConfigError(bad_value(f"{key}.name", entry.name, f"a BT level ({err})")) from None
         if entry.kind == "snapshot":
             _need(Path(entry.name).is_file(), f"{key}.name", entry.name, "an existing policy weights file")
     _need(g.region_mode in ("hard", "uniform"), "league.region_mode", g.region_mode, "hard or uniform")
@@ -357,10 +360,12 @@ def check(config: TrainConfig) -> None:
     _need(g.calibration_matches >= 0, "league.calibration_matches", g.calibration_matches,
           ">= 0 (0: the fixed BT anchors)")
     _need(0 < g.pfsp_decay <= 1, "league.pfsp_decay", g.pfsp_decay, "in (0, 1] (1: lifetime win rates)")
-    try:
-        OpponentMix(g.latest_self, g.snapshots, g.bt, g.pfsp_weighting)
-    except ValueError as err:
-        raise ConfigError(f"league mix: {err}") from None
+    for key in ("latest_self", "snapshots", "bt"):
+        _need(getattr(g, key) >= 0, f"league.{key}", getattr(g, key), ">= 0 (a share of the matches)")
+    _need(g.latest_self + g.snapshots + g.bt > 0, "league.latest_self + snapshots + bt",
+          g.latest_self + g.snapshots + g.bt, "> 0 (some matches to play)")
+    _need(g.pfsp_weighting in PFSP_WEIGHTINGS, "league.pfsp_weighting", g.pfsp_weighting,
+          f"one of {sorted(PFSP_WEIGHTINGS)}")
     if g.regions is not None:
         _need(len(g.regions) > 0 and all(0 <= r < 8 for r in g.regions), "league.regions", g.regions,
               "null or a non-empty list of spawn regions 0..7")
