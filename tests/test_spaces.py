@@ -86,7 +86,8 @@ def test_scales_are_written_in_spaces_py_only():
     for name in ("envs/observation.py", "envs/perception.py", "league/bt/percept.py"):
         for number, line in ((a or b, line) for line in (root / name).read_text().splitlines()
                              for a, b in literal.findall(line)):
-            assert float(number) in (0.5, 2.0), f"{name}: {line.strip()!r} scales by {number}; name it in envs/spaces.py"
+            assert float(number) in (0.5, 2.0), f"{name}: {line.strip()!r} scales by {number}, expected a name " \
+                                                "of envs/spaces.py"
 
 
 def test_arena_scales_follow_the_arena_config():

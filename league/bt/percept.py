@@ -72,7 +72,8 @@ class Percept:
         self.since_hit = sp.RECENT_S * b[_B("since_hit_taken")]
         self.under_fire = b[_B("under_fire")] > 0.5
         dp = _B("displacement")
-        self.displacement = (sp.DISPLACEMENT_M * b[dp], sp.DISPLACEMENT_M * b[dp + 1])  # the last step's actual move, forward, left metres
+        # the last step's actual move, forward, left metres
+        self.displacement = (sp.DISPLACEMENT_M * b[dp], sp.DISPLACEMENT_M * b[dp + 1])
         self.blocked = b[_B("blocked")] > 0.5
         self.navigating = b[_B("navmesh")] > 0.5  # the env walks us along a navmesh path
 
@@ -89,7 +90,8 @@ class Percept:
 
         cv = _E("cover_from_threat")
         self.cover_found = e[cv + 3] > 0.5
-        self.cover_f, self.cover_l, self.cover_distance = sp.NEAR_M * e[cv], sp.NEAR_M * e[cv + 1], sp.NEAR_M * e[cv + 2]
+        self.cover_f, self.cover_l = sp.NEAR_M * e[cv], sp.NEAR_M * e[cv + 1]
+        self.cover_distance = sp.NEAR_M * e[cv + 2]
         cs = _E("cover_by_sector")
         self.sector_distance = tuple(sp.NEAR_M * e[cs + 2 * s] for s in range(sp.COVER_SECTORS))
         self.sector_height = tuple(sp.GROUND_M * e[cs + 2 * s + 1] for s in range(sp.COVER_SECTORS))
