@@ -2,7 +2,8 @@
 observation slot of the arena (the paper's table 1, sizes exact).
 
 Everything else (the simulation core, the policy, the behaviour trees, the
-tests) reads sizes and offsets from here; nothing copies a number.
+tests) reads sizes, offsets and the observation's scales from here; nothing
+copies a number.
 
 Layout, chosen so that PettingZoo's own tests and TorchRL's
 ``PettingZooWrapper`` + ``check_env_specs`` both pass:
@@ -172,7 +173,6 @@ class ArenaScales:
     max_health: float  # health, damage
     magazine: float
     reserve: float
-    reload_s: float
     navmesh_time_limit_s: float
     jump_s: float  # the air time of a jump
     lidar_range_m: float  # the lidar's distance channel
@@ -188,7 +188,7 @@ def arena_scales(config: ArenaConfig | None = None) -> ArenaScales:
     cb, rf = config.combatant, config.rifle
     return ArenaScales(
         pitch_limit_deg=cb.pitch_limit_deg, sprint_speed=cb.sprint_speed, max_health=cb.max_health,
-        magazine=float(rf.magazine), reserve=float(max(rf.reserve, 1)), reload_s=rf.reload_seconds,
+        magazine=float(rf.magazine), reserve=float(max(rf.reserve, 1)),
         navmesh_time_limit_s=config.nsrl.navmesh_time_limit_s, jump_s=2.0 * cb.jump_speed / cb.gravity,
         lidar_range_m=config.lidar_range, depth_range_m=config.depth_range)
 
@@ -391,8 +391,8 @@ LIDAR_SHAPE = (LIDAR_RAYS, len(LIDAR_CHANNELS))
 # counter-clockwise), cast level 0.5 m above the feet. Channels: distance /
 # range (1 = nothing hit); hit kind: (index in OBSTACLE_KINDS + 1) /
 # (len(OBSTACLE_KINDS) + 1), 1 for the opponent, 0 for nothing or bare ground;
-# height of the obstacle hit above the ground / OBSTACLE_HEIGHT_M.
-LIDAR_SCALES = ("lidar_range_m", None, OBSTACLE_HEIGHT_M)
+# height of the obstacle hit above the ground / OBSTACLE_HEIGHT_M. The range is the arena's
+# (ArenaScales.lidar_range_m), as is the depth image's (depth_range_m).
 
 OBSERVATION_KEYS = ("basic", "opponent", "env", "depth", "lidar", "head_masks")
 

@@ -76,7 +76,7 @@ def test_opponent_behind_a_wall_is_not_visible_and_in_the_open_is():
     env.core.place(0, 40.0, 40.0, yaw=math.atan2(15, 20))
     opp = env.core.opponent[0]
     assert opp[sp.OPPONENT.offset("visible")] == 1.0
-    assert opp[sp.OPPONENT.offset("distance")] == pytest.approx(25.0 / 300.0, abs=1e-4)
+    assert opp[sp.OPPONENT.offset("distance")] == pytest.approx(25.0 / sp.FAR_M, abs=1e-4)
     assert opp[sp.OPPONENT.slice("part_visible")].tolist() == [1.0, 1.0, 1.0]
 
 

@@ -10,3 +10,4 @@ lstm_size: 16
 head_width: 16
 head_hidden: 16
 value_hidden: 16
+action_rules: true

@@ -1,7 +1,7 @@
 """Behaviour-tree opponents (expert priors) on py_trees, at several levels.
 
     from league.bt import ExpertTree, load_level
-    tree = ExpertTree(load_level("bt_hard"))
+    tree = ExpertTree(load_level("bt_hard"), arena=env.config)  # the arena's scales; None: the default arena
     tree.reset(seed=0)
     action = tree.tick(observation)       # nine int64 heads, legal under the masks
 
