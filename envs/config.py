@@ -180,8 +180,9 @@ class ArenaConfig:
         for key in ("walk_m", "run_m", "sprint_m", "crouch_factor", "prone_factor"):
             need(getattr(self.combatant, f"footsteps_{key}") >= 0, f"combatant.footsteps_{key}", ">= 0")
         need(self.rifle.rounds_per_minute > 0, "rifle.rounds_per_minute", "> 0")
-        need(self.rifle.rounds_per_minute / 60.0 / (self.decision_hz * self.physics_substeps) <= 1.0,
-             "rifle.rounds_per_minute", "at most one round per physics sub-step")
+        substeps_per_minute = 60.0 * self.decision_hz * self.physics_substeps
+        need(self.rifle.rounds_per_minute <= substeps_per_minute, "rifle.rounds_per_minute",
+             f"at most one round per physics sub-step ({substeps_per_minute:g} with decision_hz and physics_substeps)")
         need(self.combatant.max_health > 0, "combatant.max_health", "> 0")
         cb, rf = self.combatant, self.rifle
         for key in ("damage_head", "damage_torso", "damage_legs"):
@@ -228,7 +229,7 @@ def _coerce(value: Any, annotation: Any, key: str) -> Any:
     if value is None:
         if "Optional" in text or "None" in text:
             return None
-        raise bad(text)
+        raise bad(f"a value of type {text}, not None")
     if "tuple" in text:
         try:
             items = tuple(float(v) for v in value)

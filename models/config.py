@@ -70,7 +70,8 @@ class ModelConfig:
         while rays % LIDAR_STRIDE ** (layers + 1) == 0:
             layers += 1
         need(len(self.lidar_channels) <= layers, "lidar_channels",
-             f"at most {layers} layers (each of stride {LIDAR_STRIDE} halves the {rays} lidar rays, which must stay whole)")
+             f"at most {layers} layers (each of stride {LIDAR_STRIDE} halves the {rays} lidar rays, which must "
+             "stay whole)")
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> "ModelConfig":

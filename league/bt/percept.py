@@ -2,9 +2,9 @@
 
 Every slot is read by name through ``envs.spaces`` and multiplied back by the
 scale ``envs.spaces`` gives it, the arena's own where the scale is the arena's
-(``ArenaScales``); nothing here sees the opponent's hidden state. Positions are local (forward, left) metres, angles
-degrees, ages seconds (30 s meaning "never or long ago", where the
-observation saturates).
+(``ArenaScales``); nothing here sees the opponent's hidden state. Positions
+are local (forward, left) metres, angles degrees, ages seconds (``AGE_NEVER``
+meaning "never or long ago", where the observation saturates).
 """
 
 from __future__ import annotations
