@@ -61,11 +61,9 @@ def main(argv: list[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     from envs.config import make_config
-    from league.evaluate import run_config
+    from league.evaluate import evaluate_policy, run_config
     from league.figures import plot_winrate, wilson_interval
     from league.train.checkpoints import list_checkpoints, read_checkpoint
-    from league.train.config import OpponentEntry
-    from league.train.evaluate import evaluate
     from models.policy import build_policy
 
     wall_s = None
@@ -81,8 +79,8 @@ def main(argv: list[str] | None = None) -> None:
     def play(path: Path, opponent: str, matches: int):
         state = read_checkpoint(path)
         policy.networks.load_state_dict(state["networks"])
-        result = evaluate(policy, arena, OpponentEntry(kind="bt", name=opponent), matches, lanes=16, seed=args.seed,
-                          opponent_nsrl=config.league.opponent_nsrl)  # the opponent plays as in training
+        result = evaluate_policy(policy, arena, opponent, matches, lanes=16, seed=args.seed,
+                                 opponent_nsrl=config.league.opponent_nsrl)  # the opponent plays as in training
         return state["counters"], result
 
     curves = {opponent: [] for opponent in args.opponents}

@@ -24,6 +24,7 @@ read as before.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 from numba import njit
@@ -86,6 +87,22 @@ def mark_visited_kernel(st, visits, x0, y0, w, h):
                 visits[a, jj, ii] += 1
 
 
+# A map's derived read-only grids (the rays' max-mipmap pyramid, the 2 m pooled grids), built once per
+# map: arenas of one map side by side (a match runner's lanes) share them instead of each taking ~0.2 s.
+_MAP_GRIDS: "weakref.WeakKeyDictionary[ArenaMap, tuple]" = weakref.WeakKeyDictionary()
+
+
+def _map_grids(arena_map: ArenaMap) -> tuple:
+    """(pyramid tops, pyramid levels, obstacle height 2 m, ground 2 m) of the map, cached per map object."""
+    grids = _MAP_GRIDS.get(arena_map)
+    if grids is None:
+        tops, levels = build_pyramid(arena_map.top)
+        # (left writeable: numba compiles read-only arrays as another type; nothing writes them)
+        grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4))
+        _MAP_GRIDS[arena_map] = grids
+    return grids
+
+
 class ArenaCore:
     """Two combatants on one map; arrays in, arrays out."""
 
@@ -94,8 +111,7 @@ class ArenaCore:
         self.map = arena_map
         cs = arena_map.cell_size
         self.cell_size = cs
-        self.tops, self.levels = build_pyramid(arena_map.top)
-        self.obstacle_height_2m, self.ground_2m = _pool_local_grids(arena_map.top, arena_map.ground, 4)
+        self.tops, self.levels, self.obstacle_height_2m, self.ground_2m = _map_grids(arena_map)
         self.regions = spawn_regions(arena_map.width, arena_map.height)
         self.params = self._params(config, arena_map)
         self.base_reward_weights = np.array([getattr(config.rewards, n) for n in REWARD_TERMS], dtype=np.float64)

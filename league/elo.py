@@ -63,7 +63,7 @@ def online_update(rating_a: float, rating_b: float, score_a: float, k: float = 1
 
 
 @dataclass(frozen=True)
-class MatchResult:
+class RatedGame:
     """One match for rating purposes: a's score against b."""
 
     a: str
@@ -76,7 +76,7 @@ class MatchResult:
         return self.a != self.b
 
 
-def replay_online(results: Iterable[MatchResult], anchors: Mapping[str, float] | None = None,
+def replay_online(results: Iterable[RatedGame], anchors: Mapping[str, float] | None = None,
                   k: float = 16.0, initial: Mapping[str, float] | None = None) -> dict[str, float]:
     """The online ratings after ``results`` in order, every player starting at its ``initial`` rating
     (DEFAULT_RATING when not given; an anchored one at its anchor): what a store that applied
@@ -92,7 +92,7 @@ def replay_online(results: Iterable[MatchResult], anchors: Mapping[str, float] |
     return ratings
 
 
-def _tables(results: Sequence[MatchResult], names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+def _tables(results: Sequence[RatedGame], names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """(wins, games): wins[i, j] is i's score against j summed, games the matches between them."""
     index = {n: i for i, n in enumerate(names)}
     n = len(names)
@@ -122,7 +122,7 @@ def _components(games: np.ndarray) -> np.ndarray:
     return label
 
 
-def fit_ratings(results: Sequence[MatchResult], anchors: Mapping[str, float] | None = None,
+def fit_ratings(results: Sequence[RatedGame], anchors: Mapping[str, float] | None = None,
                 players: Iterable[str] = (), prior: float = PRIOR_DRAWS, tol: float = 1e-9,
                 iterations: int = 100) -> dict[str, float]:
     """Bradley-Terry maximum-likelihood Elo ratings of every player in results (and of ``players``
@@ -181,7 +181,7 @@ def fit_ratings(results: Sequence[MatchResult], anchors: Mapping[str, float] | N
     return {name: float(ratings[i]) if rated[i] else math.nan for i, name in enumerate(names)}
 
 
-def bootstrap_ratings(results: Sequence[MatchResult], anchors: Mapping[str, float] | None = None,
+def bootstrap_ratings(results: Sequence[RatedGame], anchors: Mapping[str, float] | None = None,
                       samples: int = 200, seed: int = 0, prior: float = PRIOR_DRAWS) -> dict[str, np.ndarray]:
     """Per player its batch rating in each of ``samples`` match histories resampled with replacement
     (the same fit as the point estimate; NaN in a resample without the player's matches). The samples
@@ -207,7 +207,7 @@ def interval(samples: np.ndarray, level: float = 0.95) -> tuple[float, float]:
     return (float(np.percentile(kept, 100 * (1 - level) / 2)), float(np.percentile(kept, 100 * (1 + level) / 2)))
 
 
-def bootstrap_intervals(results: Sequence[MatchResult], anchors: Mapping[str, float] | None = None,
+def bootstrap_intervals(results: Sequence[RatedGame], anchors: Mapping[str, float] | None = None,
                         samples: int = 200, seed: int = 0, level: float = 0.95) -> dict[str, tuple[float, float]]:
     """Per player the (low, high) interval of the batch rating over resampled match histories."""
     return {p: interval(v, level) for p, v in bootstrap_ratings(results, anchors, samples, seed).items()}

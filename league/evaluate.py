@@ -24,13 +24,35 @@ from envs import make_config
 from league.cli import ArgumentParser, prog
 from league.figures import figures_to_tensorboard, plot_winrate, wilson_interval
 from league.match import MatchResults, play_matches
-from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, player_arena
+from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, player_run
 from league.runs import RunError, run_config
 
 
+EVAL_LANES = 8  # matches side by side: a policy player's inference batched across them
+
+
 def evaluate_player(player: PlayerFactory, opponent: PlayerFactory, matches: int, seed: int = 0,
-                    replays: str | Path | None = None, **env_overrides) -> MatchResults:
-    return play_matches(player, opponent, seeds=range(seed, seed + matches), replays=replays, **env_overrides)
+                    replays: str | Path | None = None, opponent_nsrl: bool = True, lanes: int = EVAL_LANES,
+                    **env_overrides) -> MatchResults:
+    """``matches`` matches (the regions in turn, sides swapped) of ``player`` (player A) against ``opponent``;
+    ``opponent_nsrl`` as the player's run trained (``league.opponent_nsrl``: whether a BT opponent gets the
+    arena's NSRL rules too)."""
+    return play_matches(player, opponent, seeds=range(seed, seed + matches), lanes=lanes, replays=replays,
+                        opponent_nsrl=opponent_nsrl, **env_overrides)
+
+
+def evaluate_policy(policy, arena, opponent: str, matches: int, seed: int = 0, lanes: int = 16,
+                    greedy: bool = False, opponent_nsrl: bool = True) -> MatchResults:
+    """A policy in memory (``models.policy.Policy``, e.g. a checkpoint's networks) against the player
+    ``opponent`` (a BT level's name, ``random``, ...): ``evaluate_player`` with its current weights frozen."""
+    import torch
+
+    from league.players import FrozenPolicy, PolicyPlayer
+
+    with torch.random.fork_rng():  # building the frozen copy draws initial weights: the caller's stream is kept
+        frozen = FrozenPolicy(policy.config, None, greedy=greedy, weights=policy.networks.state_dict())
+    return evaluate_player(lambda: PolicyPlayer(frozen), make_player_factory(opponent), matches, seed,
+                           opponent_nsrl=opponent_nsrl, lanes=lanes, arena=arena)
 
 
 def describe(name: str, results: MatchResults) -> str:
@@ -45,7 +67,7 @@ def run_checkpoints(run_dir: Path):
     import torch
 
     from league.train.checkpoints import list_checkpoints
-    from league.train.opponents import FrozenPolicy, PolicyPlayer
+    from league.players import FrozenPolicy, PolicyPlayer
 
     config = run_config(run_dir)
     for path in list_checkpoints(run_dir / "checkpoints"):
@@ -89,16 +111,19 @@ def main(argv: list[str] | None = None) -> None:
     opponent = _player(parser, "--opponent", args.opponent)
     run_dir = Path(args.player)
     if run_dir.is_dir():
-        # the game the run was trained in: a pure-RL run is measured without the NSRL rules
+        # the game the run was trained in: a pure-RL run is measured without the NSRL rules, and a BT
+        # opponent gets them only if it had them in training
         try:
-            arena = make_config(run_config(run_dir).env, **overrides)
+            trained = run_config(run_dir)
+            arena = make_config(trained.env, **overrides)
         except RunError as err:
             raise SystemExit(f"{prog('league.evaluate')}: {err}; expected a run directory or a player "
                              f"({PLAYER_CHOICES})") from None
         curve = []
         for frames, player in run_checkpoints(run_dir):
             replays = None if args.replays is None else Path(args.replays) / f"frames_{frames}"
-            results = evaluate_player(player, opponent, args.matches, args.seed, config=arena, replays=replays)
+            results = evaluate_player(player, opponent, args.matches, args.seed, arena=arena, replays=replays,
+                                      opponent_nsrl=trained.league.opponent_nsrl)
             print(describe(f"{run_dir.name} at {frames} frames", results), flush=True)
             curve.append((frames, results.wins + 0.5 * results.draws, results.matches))
         if not curve:
@@ -112,10 +137,12 @@ def main(argv: list[str] | None = None) -> None:
               "   # the newest weights, more matches")
         return
     player = _player(parser, "player", args.player)
-    trained_in = player_arena(args.player) or player_arena(args.opponent)
+    trained = player_run(args.player) or player_run(args.opponent)
+    trained_in = None if trained is None else trained.env
     arena = make_config(trained_in, **overrides) if trained_in is not None else \
         make_config(**{"max_steps": 1500, **overrides})
-    results = evaluate_player(player, opponent, args.matches, args.seed, config=arena, replays=args.replays)
+    results = evaluate_player(player, opponent, args.matches, args.seed, arena=arena, replays=args.replays,
+                              opponent_nsrl=True if trained is None else trained.league.opponent_nsrl)
     where = "its run's arena: " if trained_in is not None else ""
     print(describe(f"{args.player} vs {args.opponent}", results) + f", in {where}{arena.map_size[0]:.0f} x "
           f"{arena.map_size[1]:.0f} m, {arena.max_steps}-step matches")

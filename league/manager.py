@@ -48,7 +48,6 @@ import logging
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
@@ -57,19 +56,18 @@ import torch
 from torch import nn
 
 from league.elo import ANCHOR, BT_ANCHORS
-from league.matchmaking import NUM_REGIONS, curriculum_floor, next_curriculum_stage
 from league.report import DB_NAME, fitted_ratings
 from league.store import LeagueStore, Published
-from league.train.opponents import (LEARNER_NAME, OPPONENT_KINDS, RANDOM_OPPONENT, STAGE_KEY, StageSource,
-                                    stage_overrides, stage_player)
+from league.match import WIN, MatchOutcome, MatchSpec, play_matches
+from league.matchmaking import (LEARNER_NAME, NUM_REGIONS, OPPONENT_KINDS, RANDOM_OPPONENT, STAGE_KEY, curriculum_floor,
+                                next_curriculum_stage, stage_level, stage_options, stage_overrides, stage_player)
 
 if TYPE_CHECKING:
     from league.train.config import CurriculumStage
-    from league.train.metrics import MatchRecord
+    from league.train.metrics import TrainingMatch
 
 log = logging.getLogger("league.manager")
 OLD_LEVEL_KEY = "curriculum_level"  # an older store's state: the fixed-BT curriculum's level name
-SCORES = {1: 1.0, 0: 0.5, -1: 0.0}  # the learner's outcome -> its score in the store
 MIX_WINDOW = 200  # recent training matches behind the opponent-mix scalars
 REGION_WINDOW = 100  # recent matches per spawn region behind its win rate
 EVAL_SEED = 104_729  # evaluation round seeds: seed + EVAL_SEED * updates, apart from the workers' seeds
@@ -78,20 +76,9 @@ CALIBRATION_SEED = 7_368_787  # the calibration matches' seeds start at seed + C
 LEAGUE_KINDS = ("mirror", "snapshot", "bt")  # the opponent kinds a league plays
 
 
-@dataclass(frozen=True)
-class EvalMatch:
-    """One evaluation match, from the learner's seat."""
-
-    region: int
-    learner_slot: int
-    seed: int
-    steps: int
-    outcome: int  # 1 won, 0 draw, -1 lost
-
-
 # (the learner's networks, curriculum stage (league.train.config.CurriculumStage), matches, seed)
-# -> that many evaluation matches of the stage
-Evaluator = Callable[[nn.Module, "CurriculumStage", int, int], list[EvalMatch]]
+# -> that many evaluation matches of the stage, the learner as player A
+Evaluator = Callable[[nn.Module, "CurriculumStage", int, int], list[MatchOutcome]]
 
 
 def open_league(config, run_dir: Path, resume_at: int | None = None) -> LeagueStore:
@@ -181,23 +168,18 @@ def calibrate(store: LeagueStore, arena, matches: int, seed: int, opponent_nsrl:
 
 def _play_calibration(arena, matches: int, seed: int, opponent_nsrl: bool) -> list[list]:
     """The calibration matches: [level a, level b, a's score, a's side, region, length, seed] each."""
-    from envs import parallel_env
     from league.bt import load_level
-    from league.match import play_matches
     from league.players import BTPlayer
 
-    env = parallel_env(config=arena)
     levels, records = list(BT_ANCHORS), []
     for i, a in enumerate(levels):
         for b in levels[i + 1:]:
             results = play_matches(lambda a=a: BTPlayer(load_level(a), arena.decision_hz),
                                    lambda b=b: BTPlayer(load_level(b), arena.decision_hz),
-                                   seeds=range(seed, seed + matches), env=env,
-                                   reset_options=None if opponent_nsrl else {"nsrl_agents": []})
+                                   seeds=range(seed, seed + matches), arena=arena, opponent_nsrl=opponent_nsrl)
             seed += matches
-            records += [[a, b, r.score_a, r.side_a, r.region, r.length, r.seed] for r in results.records]
+            records += [[a, b, r.score_a, r.side_a, r.region, r.length, r.seed] for r in results.outcomes]
             log.info("calibration: %s", results.summary())
-    env.close()
     return records
 
 
@@ -336,13 +318,13 @@ class LeagueManager:
         if self.stages and counters.updates % self.eval_every == 0:
             self._evaluate(networks, counters)
 
-    def on_matches(self, matches: list[MatchRecord]) -> dict[str, float]:
+    def on_matches(self, matches: list[TrainingMatch]) -> dict[str, float]:
         for m in matches:
             opponent = self._name(m.opponent_id)  # the learner's own id in a mirror match
-            self.store.record_match(LEARNER_NAME, opponent, SCORES[m.outcome], side_a=m.learner_slot,
+            self.store.record_match(LEARNER_NAME, opponent, m.score, side_a=m.learner_slot,
                                     region=m.region, length=m.steps, frames=self.frames, seed=m.seed,
                                     purpose="train", version=m.policy_version)
-            self._remember(OPPONENT_KINDS[m.opponent_kind], opponent, m.region, m.outcome == 1)
+            self._remember(OPPONENT_KINDS[m.opponent_kind], opponent, m.region, m.outcome == WIN)
         if self._unfitted is not None:  # with this batch in: the matches of the versions nearest it
             fit = fitted_ratings(self.store.players(), self.store.matches()).get(self._unfitted, np.nan)
             if np.isfinite(fit):
@@ -389,8 +371,8 @@ class LeagueManager:
 
         results = self.evaluator(networks, CurriculumStage(opponent=level), matches, seed)
         for r in results:
-            self.store.record_match(name, level, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
-                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval")
+            self.store.record_match(name, level, r.score_a, side_a=r.side_a, region=r.region,
+                                    length=r.length, frames=counters.frames, seed=r.seed, purpose="eval")
 
     def _evaluate(self, networks: nn.Module, counters) -> None:
         g, stage = self.config.league, self.stage
@@ -398,10 +380,10 @@ class LeagueManager:
         results = self.evaluator(networks, self.stages[stage], g.eval_matches,
                                  self.config.seed + EVAL_SEED * counters.updates)
         for r in results:
-            self.store.record_match(LEARNER_NAME, name, SCORES[r.outcome], side_a=r.learner_slot, region=r.region,
-                                    length=r.steps, frames=counters.frames, seed=r.seed, purpose="eval",
+            self.store.record_match(LEARNER_NAME, name, r.score_a, side_a=r.side_a, region=r.region,
+                                    length=r.length, frames=counters.frames, seed=r.seed, purpose="eval",
                                     version=counters.updates)
-        rate = sum(r.outcome == 1 for r in results) / max(len(results), 1)
+        rate = sum(r.outcome == WIN for r in results) / max(len(results), 1)
         floor = curriculum_floor([s.floor for s in self.stages], stage)
         new = next_curriculum_stage(stage, len(self.stages), rate, len(results), g.curriculum_threshold,
                                     g.eval_matches, g.curriculum_demote_below, floor)
@@ -467,7 +449,7 @@ class PolicyEvaluation:
         self.replays = None if run_dir is None or keep <= 0 else Path(run_dir) / "replays"
         self.last_round: Path | None = None
 
-    def __call__(self, networks: nn.Module, stage, matches: int, seed: int) -> list[EvalMatch]:
+    def __call__(self, networks: nn.Module, stage, matches: int, seed: int) -> list[MatchOutcome]:
         from models.policy import build_policy
 
         if self.policy is None:
@@ -487,45 +469,24 @@ class PolicyEvaluation:
         return results
 
 
-@torch.no_grad()
 def evaluation_matches(policy, arena, stage, matches: int, lanes: int, seed: int,
-                       opponent_nsrl: bool = True, replays: Path | None = None) -> list[EvalMatch]:
-    """``matches`` matches of ``policy`` (seat 0, spawn slots in turn, regions drawn uniformly) in a curriculum
-    stage's conditions against its opponent (a ``CurriculumStage``, or a BT level's name: that level in the
-    arena's conditions), each lane playing an assigned share (so quick matches are not favoured), actions
-    sampled as in training; the torch RNG of the caller is left as it was; ``replays``: a folder to save
-    each finished match's replay in. Like
-    ``league.train.evaluate.evaluate``, with each match's facts for the store."""
-    from torchrl.envs import Compose, InitTracker, TransformedEnv
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
+                       opponent_nsrl: bool = True, replays: Path | None = None) -> list[MatchOutcome]:
+    """``matches`` matches of ``policy`` (player A, the spawn slots in turn, regions drawn uniformly from
+    ``seed``) in a curriculum stage's conditions against its opponent (a ``CurriculumStage``, or a BT level's
+    name: that level in the arena's conditions), ``lanes`` side by side, actions sampled as in training;
+    ``replays``: a folder to save each match's replay in."""
+    from league.players import BTPlayer, FrozenPolicy, PolicyPlayer, RandomPlayer
     from league.train.config import CurriculumStage
-    from league.train.match_env import MatchEnv
 
     if isinstance(stage, str):
         stage = CurriculumStage(opponent=stage)
-    lanes = min(lanes, matches)
-    quota = np.full(lanes, matches // lanes) + (np.arange(lanes) < matches % lanes)
-    played = np.zeros(lanes, dtype=np.int64)
-    out: list[EvalMatch] = []
-    with torch.random.fork_rng(), set_exploration_type(ExplorationType.RANDOM):
-        torch.manual_seed(seed)
-        env = TransformedEnv(MatchEnv(arena, lanes, StageSource(stage, arena.decision_hz), seed=seed,
-                                      opponent_nsrl=opponent_nsrl, replays=replays),
-                             Compose(InitTracker(), policy.make_tensordict_primer()))
-        td = env.reset()
-        while (played < quota).any():
-            td = policy.actor(td)
-            result, td = env.step_and_maybe_reset(td)
-            final = result.get("next")
-            ended = final.get("done").squeeze(-1).numpy()
-            facts = {k: final.get(k).squeeze(-1).numpy() for k in ("region", "learner_slot", "seed", "match_steps",
-                                                                   "outcome")}
-            for lane in np.flatnonzero(ended):
-                if played[lane] < quota[lane]:
-                    out.append(EvalMatch(int(facts["region"][lane]), int(facts["learner_slot"][lane]),
-                                         int(facts["seed"][lane]), int(facts["match_steps"][lane]),
-                                         int(facts["outcome"][lane])))
-                played[lane] += 1
-        env.close()
-    return out
+    level, options = stage_level(stage), stage_options(stage)
+    rng = np.random.default_rng(seed)
+    specs = [MatchSpec(seed=int(rng.integers(2 ** 31 - 1)), region=int(rng.integers(NUM_REGIONS)), side_a=i % 2,
+                       options=dict(options)) for i in range(matches)]
+    with torch.random.fork_rng():  # building the frozen copy draws initial weights: the caller's stream is kept
+        frozen = FrozenPolicy(policy.config, None, weights=policy.networks.state_dict(), name=LEARNER_NAME)
+    opponent = RandomPlayer if level is None else (lambda: BTPlayer(level, arena.decision_hz))
+    results = play_matches(lambda: PolicyPlayer(frozen), opponent, specs=specs, arena=arena, lanes=lanes,
+                           opponent_nsrl=opponent_nsrl, replays=replays)
+    return list(results.outcomes)

@@ -1,50 +1,78 @@
-"""The match runner: N matches between two players, for tests, evaluation and the league.
+"""Every match of the project is played here: what to play, how it ended, and the runner.
 
     from league.match import play_matches
     from league.players import make_player_factory
     results = play_matches(make_player_factory("bt_hard"), make_player_factory("bt_easy"),
-                           seeds=range(40), regions=range(8), map_size=(400.0, 200.0), max_steps=1200)
-    results.wins, results.draws, results.losses, results.records[0]
+                           seeds=range(40), lanes=8, map_size=(400.0, 200.0), max_steps=1200)
+    results.wins, results.draws, results.losses, results.outcomes[0]
 
-Match ``i`` is played with ``seeds[i]`` in region ``regions[i % len(regions)]``;
-with ``swap_sides`` player A is ``player_0`` in even matches and ``player_1``
-in odd ones, flipped every other round of the regions (when there is an even
-number of them), so every region is played from both sides. The players are
-reset at every match with seeds drawn from the match's seed, so the results
-are a pure function of the factories, seeds, regions and arena config.
-``replays=DIR`` saves every match's replay there (``league.replay``,
-``docs/replays.md``) as ``match_<index>_seed_<seed>.npz``.
+The words, here and in every caller: a match has two **players**, A (the first
+given: the learner, the player measured) and B (its opponent). Each drives one
+**agent** of the arena, ``player_0`` or ``player_1`` (its spawn slot);
+``side_a`` is the agent index player A drives. A match ends in one
+**outcome**, always from player A's side: ``WIN`` (1), ``DRAW`` (0: the
+timeout, or both died at once) or ``LOSS`` (-1); the league store's score is
+``MatchOutcome.score_a`` (1, 0.5, 0).
 
-``Match`` is one match a decision at a time: ``play_matches`` plays each
-through at once, ``league.play`` one decision every tenth of a second with a
-person as one of the players.
+* :class:`MatchSpec`: one match to play (seed, spawn region, side, more reset options).
+* :class:`MatchOutcome`: one match played; :class:`MatchResults`: many, with totals.
+* :func:`nsrl_agents`: the one place that decides which agents get the arena's
+  NSRL rules: the learned players' (policies, ONNX models, people, the learner
+  itself), and the scripted ones' (BT levels, random) only with ``opponent_nsrl``.
+* :class:`MatchLanes`: matches side by side, one arena each, with the players
+  acting in one batch across lanes (policy players of one network in one
+  forward pass). The training env (``league.train.match_env.MatchEnv``) drives
+  it with the learner's actions from outside.
+* :func:`play_matches`: a list of matches through the lanes: evaluation
+  (``league.evaluate``), the curriculum's evaluation rounds, the BT
+  calibration, the experiments' scenarios, ``league.watch``.
+* :class:`Match`: one match a decision at a time (``league.play``, a person
+  against an agent).
+
+Players are reset at every match with seeds drawn from the match's seed
+(:func:`player_seed`), so results are a function of the players, the specs and
+the arena config (and, for policy players, who sample from one stream per
+network, of ``lanes``). ``replays=DIR`` saves every match's replay
+(``league.replay``, ``docs/replays.md``) as ``match_<index>_seed_<seed>.npz``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from envs import AGENTS, ArenaParallelEnv, parallel_env
-from league.players import PlayerFactory
+from envs import AGENTS, ArenaConfig, make_config
+from envs import spaces as sp
+from envs.parallel_env import ArenaParallelEnv, build_map
+from league.players import Player, PlayerFactory, act_all
 
-A, B = 0, 1  # player A (the first factory) and player B
-DRAW = -1
+A, B = 0, 1  # player A (the learner, the player measured) and player B (its opponent)
+WIN, DRAW, LOSS = 1, 0, -1  # a match's outcome, from player A's side
 
 
 @dataclass(frozen=True)
-class MatchRecord:
-    """One match; pairs are (player A, player B)."""
+class MatchSpec:
+    """One match to play."""
 
-    index: int
+    seed: int  # the arena's reset seed; the players' seeds derive from it (player_seed)
+    region: int | None = None  # spawn region 0-7; None: the arena config's (random when it has none)
+    side_a: int = 0  # the agent player A drives: 0 (player_0) or 1 (player_1)
+    options: dict = field(default_factory=dict)  # more reset options: spawn, spawn_distance, intel_ping_s, ...
+
+
+@dataclass(frozen=True)
+class MatchOutcome:
+    """One match played; pairs are (player A, player B)."""
+
+    index: int  # the match's place in the list played
     seed: int
-    region: int
+    region: int  # the spawn region it was played in
     players: tuple[str, str]  # names
-    side_a: int  # player A's spawn slot: agent 0 (player_0) or 1 (player_1)
-    winner: int  # A (0), B (1) or DRAW (-1: timeout, or both died at once)
+    side_a: int  # the agent player A drove
+    outcome: int  # WIN, DRAW or LOSS of player A
     length: int  # decisions played
     shots: tuple[int, int]  # rounds fired
     hits: tuple[int, int]  # rounds that hit the other
@@ -52,30 +80,38 @@ class MatchRecord:
     @property
     def score_a(self) -> float:
         """Player A's score as the league store takes it: 1 win, 0.5 draw, 0 loss."""
-        return 1.0 if self.winner == A else (0.5 if self.winner == DRAW else 0.0)
+        return (self.outcome + 1) / 2
+
+
+def outcome_of(winner_agent: int, side_a: int) -> int:
+    """Player A's outcome from the arena's winner (an agent index, -1: none)."""
+    return DRAW if winner_agent < 0 else (WIN if winner_agent == side_a else LOSS)
 
 
 @dataclass(frozen=True)
 class MatchResults:
-    """Every match's record and the totals, from player A's side."""
+    """Every match's outcome and the totals, from player A's side."""
 
-    records: tuple[MatchRecord, ...] = field(default_factory=tuple)
+    outcomes: tuple[MatchOutcome, ...] = field(default_factory=tuple)
+
+    def _count(self, outcome: int) -> int:
+        return sum(r.outcome == outcome for r in self.outcomes)
 
     @property
     def wins(self) -> int:
-        return sum(r.winner == A for r in self.records)
+        return self._count(WIN)
 
     @property
     def losses(self) -> int:
-        return sum(r.winner == B for r in self.records)
+        return self._count(LOSS)
 
     @property
     def draws(self) -> int:
-        return sum(r.winner == DRAW for r in self.records)
+        return self._count(DRAW)
 
     @property
     def matches(self) -> int:
-        return len(self.records)
+        return len(self.outcomes)
 
     @property
     def win_rate(self) -> float:
@@ -85,28 +121,33 @@ class MatchResults:
     def loss_rate(self) -> float:
         return self.losses / max(self.matches, 1)
 
+    def wilson_interval(self, z: float = 1.959964) -> tuple[float, float]:
+        """The Wilson score interval of the win rate (95% by default)."""
+        from league.figures import wilson_interval
+
+        return wilson_interval(self.wins, self.matches, z)
+
     @property
     def shots(self) -> tuple[int, int]:
-        return (sum(r.shots[A] for r in self.records), sum(r.shots[B] for r in self.records))
+        return (sum(r.shots[A] for r in self.outcomes), sum(r.shots[B] for r in self.outcomes))
 
     @property
     def hits(self) -> tuple[int, int]:
-        return (sum(r.hits[A] for r in self.records), sum(r.hits[B] for r in self.records))
+        return (sum(r.hits[A] for r in self.outcomes), sum(r.hits[B] for r in self.outcomes))
 
     @property
     def mean_length(self) -> float:
-        return float(np.mean([r.length for r in self.records])) if self.records else 0.0
+        return float(np.mean([r.length for r in self.outcomes])) if self.outcomes else 0.0
 
     def wins_by_region(self) -> dict[int, tuple[int, int, int]]:
         """Region -> (wins, draws, losses) of player A."""
         out: dict[int, list[int]] = {}
-        for r in self.records:
-            row = out.setdefault(r.region, [0, 0, 0])
-            row[0 if r.winner == A else (2 if r.winner == B else 1)] += 1
+        for r in self.outcomes:
+            out.setdefault(r.region, [0, 0, 0])[1 - r.outcome] += 1
         return {k: tuple(v) for k, v in sorted(out.items())}
 
     def summary(self) -> str:
-        names = self.records[0].players if self.records else ("A", "B")
+        names = self.outcomes[0].players if self.outcomes else ("A", "B")
         return (f"{names[0]} vs {names[1]}: {self.matches} matches, {self.wins} wins, {self.draws} draws, "
                 f"{self.losses} losses ({100 * self.win_rate:.0f}% won); mean length {self.mean_length:.0f} steps; "
                 f"shots {self.shots}, hits {self.hits}")
@@ -117,102 +158,278 @@ def player_seed(match_seed: int, player: int) -> int:
     return int(np.random.SeedSequence([int(match_seed), 1 + player]).generate_state(1)[0])
 
 
-def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[int],
-                 regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
-                 env: ArenaParallelEnv | None = None, reset_options: dict | None = None,
-                 replays: str | Path | None = None, **env_overrides) -> MatchResults:
-    """Play one match per seed between a player from each factory.
+def is_learned(player: Player | None) -> bool:
+    """Whether a player plays the learner's game: a policy, an ONNX model, a person, or the learner
+    itself (None: acted from outside the runner). Scripted players (BT levels, random) declare
+    ``learned = False``."""
+    return player is None or getattr(player, "learned", True)
 
-    ``env`` reuses an arena (its config and map); otherwise one is built from
-    ``env_overrides`` (``envs.parallel_env`` keywords such as ``map_size``,
-    ``max_steps``). ``reset_options``: more of the arena's reset options for
-    every match (``nsrl_agents``, ...; the region is the match's own).
-    ``replays``: a directory to save each match's replay in.
-    Returns every match's record and the totals."""
+
+def nsrl_agents(players: tuple[Player | None, Player | None], side_a: int, opponent_nsrl: bool) -> list[str]:
+    """The agents the arena's NSRL rules (navmesh, shooting rule; when the arena has them on) apply to:
+    every learned player's, and the scripted players' only with ``opponent_nsrl`` (``league.opponent_nsrl``):
+    false lets a BT play the same whether or not the learner has the rules."""
+    agents = (AGENTS[side_a], AGENTS[1 - side_a])
+    return [agents[k] for k in (A, B) if opponent_nsrl or is_learned(players[k])]
+
+
+def schedule(seeds: Iterable[int], regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
+             options: dict | None = None) -> list[MatchSpec]:
+    """One match per seed, region ``regions[i % len(regions)]``; with ``swap_sides`` player A takes
+    ``player_0`` and ``player_1`` in turn, flipped from one round of the regions to the next when there
+    is an even number of them, so every region is played from both sides."""
     regions = tuple(int(r) for r in regions)
     if not regions:
         raise ValueError("play_matches: regions is empty; give at least one spawn region 0..7")
-    if env is not None and env_overrides:
-        raise ValueError(f"play_matches: pass env or env overrides, not both (got {sorted(env_overrides)})")
-    env = env if env is not None else parallel_env(**env_overrides)
-    players = (make_a(), make_b())
-    names = tuple(getattr(p, "name", type(p).__name__) for p in players)
-    records = []
+    specs = []
     for index, seed in enumerate(seeds):
-        region = regions[index % len(regions)]
-        # Sides alternate, and flip from one round of the regions to the next when there is an even
-        # number of them: every region is played from both sides.
         flip = index // len(regions) if len(regions) % 2 == 0 else 0
         side_a = (index + flip) % 2 if swap_sides else 0
-        replay = None if replays is None else Path(replays) / f"match_{index:04d}_seed_{int(seed)}.npz"
-        records.append(_play_one(env, players, names, index, int(seed), region, side_a, reset_options or {}, replay))
-    return MatchResults(tuple(records))
+        specs.append(MatchSpec(int(seed), regions[index % len(regions)], side_a, dict(options or {})))
+    return specs
 
 
-def _play_one(env: ArenaParallelEnv, players, names, index: int, seed: int, region: int,
-              side_a: int, options: dict, replay: Path | None = None) -> MatchRecord:
-    match = Match(env, players, names, index, seed, region, side_a, options, record_replay=replay is not None)
-    while not match.over:
-        match.step()
-    if replay is not None:
-        match.replay().save(replay)
-    return match.record()
+@dataclass
+class _InPlay:
+    """The match a lane is playing."""
+
+    index: int
+    spec: MatchSpec
+    players: tuple  # (player A, player B); None: acted from outside
+    names: tuple[str, str]
+    agents: tuple[str, str]  # the agent of player A, of player B
+    observations: dict
+    infos: dict
+    options: dict  # the reset options it was played with
+    region: int
+    shots: list = field(default_factory=lambda: [0, 0])
+    hits: list = field(default_factory=lambda: [0, 0])
+    recorder: object = None  # league.replay.ReplayRecorder, when replays are kept
+    outcome: MatchOutcome | None = None  # once over
+
+
+class MatchLanes:
+    """``lanes`` arenas of one config (one map), each playing one match at a time.
+
+    ``start`` a match in a lane, ``act`` for the actions of the players the lanes hold (one batch across
+    lanes), ``step`` a lane with both players' actions; a lane whose match is over has its ``outcome``
+    (and, with ``replays``, its replay saved). Who gets the NSRL rules is :func:`nsrl_agents`'s call."""
+
+    def __init__(self, arena: ArenaConfig | Sequence[ArenaParallelEnv], lanes: int = 1, opponent_nsrl: bool = True,
+                 replays: str | Path | None = None):
+        if isinstance(arena, ArenaConfig):
+            arena_map = build_map(arena)
+            self.arenas = [ArenaParallelEnv(arena, arena_map=arena_map) for _ in range(lanes)]
+        else:  # arenas of the caller's (league.play keeps its own)
+            self.arenas = list(arena)
+        self.opponent_nsrl = opponent_nsrl
+        self.replays = None if replays is None else Path(replays)
+        self.playing: list[_InPlay | None] = [None] * len(self.arenas)
+
+    def __len__(self) -> int:
+        return len(self.arenas)
+
+    def start(self, lane: int, spec: MatchSpec, players: tuple, names: tuple[str, str], index: int = 0) -> None:
+        """Reset lane ``lane`` to a new match: the players (``None``: acted from outside, the learner) with
+        their seeds, the arena with the spec's seed, region, options and the NSRL agents."""
+        if "nsrl_agents" in spec.options:
+            raise ValueError("a match's reset options name nsrl_agents; who gets the NSRL rules is "
+                             "league.match.nsrl_agents's to decide: pass opponent_nsrl instead")
+        arena = self.arenas[lane]
+        for k, player in enumerate(players):
+            if player is None:
+                continue
+            if hasattr(player, "play_in"):
+                player.play_in(arena.config)
+            player.reset(player_seed(spec.seed, k))
+        options = {**spec.options, "nsrl_agents": nsrl_agents(players, spec.side_a, self.opponent_nsrl)}
+        if spec.region is not None:
+            options["region"] = spec.region
+        observations, infos = arena.reset(seed=spec.seed, options=options)
+        agents = (AGENTS[spec.side_a], AGENTS[1 - spec.side_a])
+        playing = _InPlay(index, spec, tuple(players), tuple(names), agents, observations, infos, options,
+                          int(infos[AGENTS[0]]["region"]))
+        if self.replays is not None:
+            from league.replay import ReplayRecorder
+
+            by_agent = names if spec.side_a == 0 else names[::-1]
+            playing.recorder = ReplayRecorder(arena, spec.seed, options, tuple(by_agent), index)
+        self.playing[lane] = playing
+
+    def observation(self, lane: int, player: int) -> dict:
+        """The last observation of a player (A or B) of the lane's match."""
+        playing = self.playing[lane]
+        return playing.observations[playing.agents[player]]
+
+    def act(self, lanes: Sequence[int] | None = None) -> np.ndarray:
+        """The actions of the players the lanes hold, ``[lanes, 2 (A, B), heads]`` (zeros for a player acted
+        from outside, and in idle lanes): every player acts from its own observation, in one batch."""
+        lanes = range(len(self)) if lanes is None else lanes
+        out = np.zeros((len(self), 2, sp.NUM_HEADS), np.int64)
+        who = [(lane, k) for lane in lanes if self.playing[lane] is not None and self.playing[lane].outcome is None
+               for k in (A, B) if self.playing[lane].players[k] is not None]
+        actions = act_all([self.playing[lane].players[k] for lane, k in who],
+                          [self.observation(lane, k) for lane, k in who])
+        for (lane, k), action in zip(who, actions):
+            out[lane, k] = action
+        return out
+
+    def step(self, lane: int, actions: np.ndarray) -> tuple[dict, dict]:
+        """One decision of the lane's match, ``actions[A]`` and ``actions[B]``; returns the arena's
+        (rewards, infos) by agent. When the match ends, the lane's ``outcome`` is set."""
+        playing = self.playing[lane]
+        arena = self.arenas[lane]
+        agents = playing.agents
+        playing.observations, rewards, terminated, truncated, playing.infos = arena.step(
+            {agents[A]: actions[A], agents[B]: actions[B]})
+        if playing.recorder is not None:
+            by_agent = (A, B) if playing.spec.side_a == 0 else (B, A)
+            playing.recorder.record(np.stack([actions[k] for k in by_agent]),
+                                    tuple(playing.players[k] for k in by_agent))
+        for k in (A, B):
+            info = playing.infos[agents[k]]
+            playing.shots[k] += int(info["num_shots"])
+            playing.hits[k] += int(info["hits"].sum())
+        if not arena.agents:
+            self._finish(lane)
+        return rewards, playing.infos
+
+    def _finish(self, lane: int) -> None:
+        playing = self.playing[lane]
+        winner_agent = int(playing.infos[AGENTS[0]]["winner"])
+        playing.outcome = MatchOutcome(
+            index=playing.index, seed=playing.spec.seed, region=playing.region, players=playing.names,
+            side_a=playing.spec.side_a, outcome=outcome_of(winner_agent, playing.spec.side_a),
+            length=self.arenas[lane].core.step_count, shots=tuple(playing.shots), hits=tuple(playing.hits))
+        if playing.recorder is not None and self.replays is not None:  # (a Match keeps its own)
+            self.replays.mkdir(parents=True, exist_ok=True)
+            playing.recorder.finish(None if winner_agent < 0 else winner_agent).save(
+                self.replays / f"match_{playing.index:04d}_seed_{playing.spec.seed}.npz")
+            playing.recorder = None
+
+    def outcome(self, lane: int) -> MatchOutcome | None:
+        """The outcome of the lane's match, once it is over."""
+        playing = self.playing[lane]
+        return None if playing is None else playing.outcome
+
+    def close(self) -> None:
+        for arena in self.arenas:
+            arena.close()
+
+
+# Called after every step of every match: (lanes, lane, the arena's infos by agent).
+StepHook = Callable[[MatchLanes, int, dict], None]
+
+
+def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[int] | None = None,
+                 regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True, *,
+                 specs: Sequence[MatchSpec] | None = None, arena: ArenaConfig | None = None, lanes: int = 1,
+                 opponent_nsrl: bool = True, reset_options: dict | None = None, replays: str | Path | None = None,
+                 on_start: StepHook | None = None, on_step: StepHook | None = None,
+                 **env_overrides) -> MatchResults:
+    """Play every match, ``lanes`` side by side, between a player from each factory (fresh ones per lane).
+
+    The matches are ``specs``, or one per seed of ``seeds`` (:func:`schedule`: ``regions`` in turn, sides
+    swapped, ``reset_options`` for each). The arena is ``arena`` (an ``ArenaConfig``), or one built from
+    ``env_overrides`` (``envs.parallel_env`` keywords such as ``map_size``, ``max_steps``).
+    ``opponent_nsrl``: whether scripted players get the arena's NSRL rules (:func:`nsrl_agents`).
+    ``on_start`` and ``on_step``: called after a match's reset and after each of its steps, with the lanes,
+    the lane and the infos by agent (the experiments' scenarios record positions and rounds with them).
+    Returns every match's outcome, in the order of the specs."""
+    if specs is None:
+        if seeds is None:
+            raise ValueError("play_matches: give seeds or specs")
+        specs = schedule(seeds, regions, swap_sides, reset_options)
+    if not specs:
+        raise ValueError("play_matches: no matches to play")
+    if arena is not None and env_overrides:
+        raise ValueError(f"play_matches: pass arena or env overrides, not both (got {sorted(env_overrides)})")
+    arena = make_config(arena, **env_overrides)
+    pool = MatchLanes(arena, max(1, min(lanes, len(specs))), opponent_nsrl, replays)
+    players = [(make_a(), make_b()) for _ in range(len(pool))]
+    names = tuple(getattr(p, "name", type(p).__name__) for p in players[0])
+    queue = iter(enumerate(specs))
+    outcomes: list[MatchOutcome | None] = [None] * len(specs)
+
+    def start(lane: int) -> bool:
+        index, spec = next(queue, (-1, None))
+        if spec is None:
+            pool.playing[lane] = None
+            return False
+        pool.start(lane, spec, players[lane], names, index)
+        if on_start is not None:
+            on_start(pool, lane, pool.playing[lane].infos)
+        return True
+
+    active = [lane for lane in range(len(pool)) if start(lane)]
+    while active:
+        actions = pool.act(active)
+        for lane in active:
+            _, infos = pool.step(lane, actions[lane])
+            if on_step is not None:
+                on_step(pool, lane, infos)
+            done = pool.outcome(lane)
+            if done is not None:
+                outcomes[done.index] = done
+                start(lane)
+        active = [lane for lane in active if pool.playing[lane] is not None]
+    pool.close()
+    return MatchResults(tuple(outcomes))
 
 
 class Match:
-    """One match in play, a decision at a time: the runner plays it through at once, ``league.play``
-    one decision every tenth of a second, with a person as one of the players.
+    """One match in play, a decision at a time (``league.play``: every tenth of a second, a person as one
+    of the players): one lane of :class:`MatchLanes`. Made, it resets the players and the arena; ``step``
+    plays one decision; once ``over``, ``outcome`` gives its MatchOutcome and, with ``record_replay``,
+    ``replay`` its Replay so far."""
 
-    Made, it resets the players and the arena; ``step`` plays one decision; once ``over``, ``record``
-    gives its MatchRecord and (with ``record_replay``) ``replay`` its Replay."""
-
-    def __init__(self, env: ArenaParallelEnv, players, names, index: int, seed: int, region: int, side_a: int,
-                 options: dict | None = None, record_replay: bool = False):
-        self.env, self.players, self.names = env, players, tuple(names)
-        self.index, self.seed, self.region, self.side_a = index, seed, region, side_a
-        self.agents = (AGENTS[side_a], AGENTS[1 - side_a])  # the agent of player A, of player B
-        for k, player in enumerate(players):
-            player.reset(player_seed(seed, k))
-        options = {**(options or {}), "region": region}  # more reset options (nsrl_agents, ...), its region
-        self.obs, self.infos = env.reset(seed=seed, options=options)
-        order = (A, B) if side_a == 0 else (B, A)  # the players by agent
-        self._by_agent = tuple(players[k] for k in order)
-        self.recorder = None
+    def __init__(self, env: ArenaParallelEnv, players: tuple, names: tuple[str, str], spec: MatchSpec,
+                 index: int = 0, opponent_nsrl: bool = True, record_replay: bool = False):
+        self.lanes = MatchLanes([env], opponent_nsrl=opponent_nsrl)
+        self.env = env
+        self.lanes.start(0, spec, players, names, index)
+        self.spec, self.names = spec, tuple(names)
+        self.seed, self.region = spec.seed, self.playing.region
         if record_replay:
             from league.replay import ReplayRecorder
 
-            self.recorder = ReplayRecorder(env, seed, options, tuple(self.names[k] for k in order), index)
-        self.shots, self.hits = [0, 0], [0, 0]
+            by_agent = names if spec.side_a == 0 else names[::-1]
+            self.playing.recorder = ReplayRecorder(self.env, spec.seed, self.playing.options, tuple(by_agent), index)
+
+    @property
+    def playing(self) -> _InPlay:
+        return self.lanes.playing[0]
+
+    @property
+    def agents(self) -> tuple[str, str]:
+        """The agent of player A, of player B."""
+        return self.playing.agents
 
     @property
     def over(self) -> bool:
-        return not self.env.agents
+        return self.playing.outcome is not None
 
     def step(self) -> dict:
         """One decision of both players; returns the actions by agent."""
-        env = self.env
-        actions = {self.agents[k]: self.players[k].act(self.obs[self.agents[k]]) for k in (A, B)}
-        self.obs, _, _, _, self.infos = env.step(actions)
-        if self.recorder is not None:
-            self.recorder.record(np.stack([actions[agent] for agent in AGENTS]), self._by_agent)
-        for k in (A, B):
-            info = self.infos[self.agents[k]]
-            self.shots[k] += info["num_shots"]
-            self.hits[k] += int(info["hits"].sum())
-        return actions
+        actions = self.lanes.act()[0]
+        self.lanes.step(0, actions)
+        return {self.agents[k]: actions[k] for k in (A, B)}
 
     @property
-    def winner(self) -> int:
-        """A, B or DRAW (a timeout, or both died at once), once the match is over."""
-        winner_agent = self.infos[AGENTS[0]]["winner"]
-        return DRAW if winner_agent < 0 else (A if AGENTS[winner_agent] == self.agents[A] else B)
+    def outcome(self) -> MatchOutcome | None:
+        return self.playing.outcome
 
-    def record(self) -> MatchRecord:
-        return MatchRecord(index=self.index, seed=self.seed, region=self.region, players=self.names,
-                           side_a=self.side_a, winner=self.winner, length=self.env.core.step_count,
-                           shots=(self.shots[A], self.shots[B]), hits=(self.hits[A], self.hits[B]))
+    @property
+    def shots(self) -> list[int]:
+        """Rounds fired so far by player A, by player B."""
+        return self.playing.shots
+
+    @property
+    def hits(self) -> list[int]:
+        """Rounds that hit the other so far, by player A, by player B."""
+        return self.playing.hits
 
     def replay(self):
         """The match's Replay so far (an unfinished one reads as a draw: its caller says otherwise)."""
-        winner_agent = int(self.infos[AGENTS[0]]["winner"])
-        return self.recorder.finish(None if winner_agent < 0 else winner_agent)
+        winner_agent = int(self.playing.infos[AGENTS[0]]["winner"])
+        return self.playing.recorder.finish(None if winner_agent < 0 else winner_agent)

@@ -6,10 +6,13 @@ is given (the ghost-trainer split of ML-Agents).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 import numpy as np
+
+from league.bt import BTLevel, load_level
 
 # Prioritised fictitious self-play weightings of the learner's win rate p
 # against an opponent (AlphaStar): "hard" favours opponents it loses to,
@@ -151,3 +154,51 @@ def next_curriculum_level(levels: Sequence[str], current: str, eval_win_rate: fl
         raise ValueError(f"curriculum level {current!r} is not one of {list(levels)}")
     i = list(levels).index(current)
     return levels[next_curriculum_stage(i, len(levels), eval_win_rate, eval_games, threshold, min_games)]
+
+
+# -- who the learner is, the kinds of opponent, a curriculum stage's opponent --------------------------
+
+LEARNER_NAME = "learner"  # the learner's player name in the league store
+# Every kind of opponent; a match's kind is logged as its index here.
+OPPONENT_KINDS = ("mirror", "random", "bt", "snapshot")
+MIRROR, RANDOM, BT, SNAPSHOT = range(len(OPPONENT_KINDS))
+
+
+STAGE_KEY = "curriculum_stage"  # store state and published fact: the index of the curriculum's current stage
+RANDOM_OPPONENT = "random"  # a curriculum stage's opponent playing random legal actions (not a BT level)
+STAGE_KNOBS = ("reaction_s", "aim_error_deg")  # the BTLevel knobs a curriculum stage may override
+
+
+def stage_overrides(stage) -> dict[str, float]:
+    """The BT knobs a curriculum stage (``league.train.config.CurriculumStage``) sets, in STAGE_KNOBS order."""
+    return {k: float(getattr(stage, k)) for k in STAGE_KNOBS if getattr(stage, k) is not None}
+
+
+def stage_player(stage) -> tuple[str, str]:
+    """(name, kind) of a stage's opponent in the league store: the level itself (``bt_easy``, anchored
+    for the BT_ANCHORS levels), or an unanchored player of its own when the stage overrides knobs
+    (``bt_easy[reaction_s=2,aim_error_deg=4]``), so a weakened level never counts as the real one."""
+    if stage.opponent == RANDOM_OPPONENT:
+        return RANDOM_OPPONENT, "random"
+    knobs = ",".join(f"{k}={v:g}" for k, v in stage_overrides(stage).items())
+    return (f"{stage.opponent}[{knobs}]" if knobs else stage.opponent), "bt"
+
+
+def stage_level(stage) -> BTLevel | None:
+    """A stage's BT level with its knob overrides (validated; ValueError names the knob), None for random."""
+    if stage.opponent == RANDOM_OPPONENT:
+        return None
+    level = load_level(stage.opponent)
+    overrides = stage_overrides(stage)
+    if not overrides:
+        return level
+    return dataclasses.replace(level, name=stage_player(stage)[0], **overrides).validate()
+
+
+def stage_options(stage) -> dict:
+    """The arena's reset options of a stage's matches (``envs.parallel_env(...).reset(options=...)``):
+    ``intel_ping_s`` and ``penalty_scale``, and ``spawn_distance`` (min, max) unless the stage keeps the arena's."""
+    options = {"intel_ping_s": float(stage.intel_ping_s), "penalty_scale": float(stage.penalty_scale)}
+    if stage.spawn_distance is not None:
+        options["spawn_distance"] = tuple(float(d) for d in stage.spawn_distance)
+    return options

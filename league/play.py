@@ -50,7 +50,7 @@ from websockets.http11 import Response
 from envs import spaces as sp
 from envs.sim import (S_ADS, S_ALIVE, S_HEALTH, S_LEAN, S_MAG, S_PITCH, S_POSTURE, S_RELOAD_LEFT, S_RESERVE,
                       S_VISIBLE, S_X, S_Y, S_YAW, S_Z, eye_position)
-from league.match import A, B, DRAW, Match
+from league.match import A, B, DRAW, LOSS, WIN, Match, MatchSpec
 from league.players import GREEDY_SUFFIX, make_player_factory
 
 PAGE = Path(__file__).with_name("play.html")
@@ -219,16 +219,16 @@ class PlaySession:
         seed = self.seed + self.played if self.seed is not None else int(time.time() * 1000) % 2 ** 31
         region = self.region if self.region is not None else int(np.random.default_rng(seed).integers(8))
         # the person is player A of the Match; side_a puts them on player_<side>
-        return Match(self.env, (self.human, self.opponent), (self.human.name, self.opponent_name), self.played,
-                     seed, region, self.side, record_replay=True)
+        return Match(self.env, (self.human, self.opponent), (self.human.name, self.opponent_name),
+                     MatchSpec(seed, region, self.side), self.played, record_replay=True)
 
     def finish(self, match: Match) -> dict:
         """A match that ended: recorded, rated, its replay and viewer page written. Returns the page's summary."""
-        record = match.record()
+        record = match.outcome
         stored = self.store.record_match(self.human.name, self.opponent_name, record.score_a, side_a=self.side,
                                          region=record.region, length=record.length, frames=0, seed=record.seed,
                                          purpose="eval")
-        result = {A: "you won", B: "you lost", DRAW: "a draw"}[record.winner]
+        result = {WIN: "you won", LOSS: "you lost", DRAW: "a draw"}[record.outcome]
         replay = match.replay()
         pages = self._save(match, replay)
         self.played += 1

@@ -21,18 +21,30 @@ makes them decode the most likely action instead.
 
 from __future__ import annotations
 
-from typing import Callable, Protocol, runtime_checkable
+import os
+from pathlib import Path
+from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs.actions import random_legal_actions
+from envs.spaces import arena_scales
 from league.bt import LEVEL_NAMES, BTLevel, ExpertTree, load_level
+from models.config import ModelConfig
+from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
+from models.snapshots import load_policy_weights
 
 
 @runtime_checkable
 class Player(Protocol):
     """One side of a match. A player may also carry a ``name`` for the match
-    records (the runner falls back to its class name)."""
+    records (the runner falls back to its class name), ``learned = False``
+    when it is scripted (``league.match.nsrl_agents``), and ``play_in(arena)``,
+    which the runner calls before each match with the arena's config (a BT
+    decodes its observation with that arena's scales)."""
 
     def reset(self, seed: int | None) -> None:
         """Start a match; all the player's randomness comes from seed."""
@@ -48,6 +60,7 @@ class RandomPlayer:
     """Uniformly random legal values of every head (``envs.actions.random_legal_actions``)."""
 
     name = "random"
+    learned = False  # scripted: the arena's NSRL rules reach it only with opponent_nsrl (league.match.nsrl_agents)
 
     def __init__(self) -> None:
         self.rng = np.random.default_rng(0)
@@ -62,10 +75,17 @@ class RandomPlayer:
 class BTPlayer:
     """A behaviour tree of one level (``league.bt``) as a player."""
 
+    learned = False  # scripted: the arena's NSRL rules reach it only with opponent_nsrl (league.match.nsrl_agents)
+
     def __init__(self, level: BTLevel | str, decision_hz: float = 10.0):
         self.level = load_level(level) if isinstance(level, str) else level
         self.name = self.level.name
         self.tree = ExpertTree(self.level, decision_hz)
+
+    def play_in(self, arena) -> None:
+        """The arena (``envs.ArenaConfig``) of the matches to come: its observations' scales (the runner
+        tells every player that has this method, before each match)."""
+        self.tree.ctx.scales = arena_scales(arena)
 
     def reset(self, seed: int | None) -> None:
         self.tree.reset(seed)
@@ -77,6 +97,100 @@ class BTPlayer:
     def active_branch(self) -> str:
         """The tree's top-level choice on the last tick (e.g. "Chase")."""
         return self.tree.active_branch
+
+
+class FrozenPolicy:
+    """The policy network with the weights of a snapshot file, acting without gradients.
+
+    ``refresh()`` reloads the file when it has changed since the last load:
+    a league that rewrites a snapshot in place (atomically) swaps the weights
+    every worker plays against at their next match.
+    """
+
+    def __init__(self, model: ModelConfig, path: str | os.PathLike | None, greedy: bool = False,
+                 weights: dict[str, torch.Tensor] | None = None, name: str | None = None):
+        """The weights of the file at ``path``, or (path None) the state dict ``weights`` of a network in
+        memory (the learner's, in its evaluation rounds); ``name``: the players' (default: the file's)."""
+        self.path = None if path is None else Path(path)
+        self.name = name or (f"snapshot:{self.path.name}" if self.path is not None else "policy")
+        self.keys = PolicyKeys.for_group(None)
+        self.policy = build_policy(model, self.keys)
+        self.policy.networks.requires_grad_(False)
+        self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+        self._stamp: tuple[int, int] | None = None
+        self.rng_state = torch.Generator().manual_seed(0).get_state()  # its own stream: the worker's is untouched
+        if weights is not None:
+            self.policy.networks.load_state_dict(weights)
+        self.refresh()
+
+    def seed(self, seed: int) -> None:
+        """Restart the stream the policy samples its actions from."""
+        self.rng_state = torch.Generator().manual_seed(int(seed)).get_state()
+
+    def refresh(self) -> None:
+        if self.path is None:
+            return
+        stat = self.path.stat()
+        stamp = (stat.st_mtime_ns, stat.st_size)
+        if stamp != self._stamp:
+            load_policy_weights(self.policy.networks, self.path)
+            self._stamp = stamp
+
+    @torch.no_grad()
+    def act(self, observations: Sequence[dict], hidden: torch.Tensor, cell: torch.Tensor):
+        """Actions for a batch of observations with their LSTM states; returns (actions, hidden, cell)."""
+        keys = self.keys
+        n = len(observations)
+        td = TensorDict({keys.observation_part(p): torch.from_numpy(np.stack([o[p] for o in observations]))
+                         for p in (*ENCODED_PARTS, MASKS_PART)}, batch_size=[n])
+        td.set(keys.is_init, torch.zeros(n, 1, dtype=torch.bool))
+        td.set(keys.hidden, hidden)
+        td.set(keys.cell, cell)
+        with torch.random.fork_rng(devices=[]), set_exploration_type(self.exploration):
+            torch.set_rng_state(self.rng_state)
+            self.policy.actor(td)
+            self.rng_state = torch.get_rng_state()
+        return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
+
+
+class PolicyPlayer:
+    """A frozen policy as a player: its own LSTM state, zeroed at every match."""
+
+    def __init__(self, frozen: FrozenPolicy):
+        self.frozen = frozen
+        self.name = frozen.name
+        size = frozen.policy.config.lstm_size
+        self.hidden = torch.zeros(size)
+        self.cell = torch.zeros(size)
+
+    def reset(self, seed: int | None) -> None:
+        if seed is not None:
+            self.frozen.seed(seed)
+        self.hidden.zero_()
+        self.cell.zero_()
+
+    def act(self, observation: dict) -> np.ndarray:
+        return act_all([self], [observation])[0]
+
+
+def act_all(players: Sequence[Player], observations: Sequence[dict]) -> list[np.ndarray]:
+    """Each player's action for its observation; policy players of one network act in one batch."""
+    actions: list[np.ndarray | None] = [None] * len(players)
+    groups: dict[int, list[int]] = {}
+    for i, player in enumerate(players):
+        if isinstance(player, PolicyPlayer):
+            groups.setdefault(id(player.frozen), []).append(i)
+        else:
+            actions[i] = player.act(observations[i])
+    for members in groups.values():
+        frozen = players[members[0]].frozen
+        hidden = torch.stack([players[i].hidden for i in members])
+        cell = torch.stack([players[i].cell for i in members])
+        acts, hidden, cell = frozen.act([observations[i] for i in members], hidden, cell)
+        for j, i in enumerate(members):
+            players[i].hidden, players[i].cell = hidden[j], cell[j]
+            actions[i] = acts[j]
+    return actions
 
 
 GREEDY_SUFFIX = ":greedy"
@@ -95,7 +209,6 @@ def make_player_factory(spec: str) -> PlayerFactory:
         # policy:<run dir|checkpoint|snapshot>[@<model preset of conf/model>][:greedy]; the weights load
         # once, each player keeps its own recurrent state (zeroed at every match)
         from league.runs import find_weights
-        from league.train.opponents import FrozenPolicy, PolicyPlayer
 
         path, preset, greedy = _policy_spec(spec)
         weights = find_weights(path)
@@ -128,12 +241,13 @@ def _policy_spec(spec: str) -> tuple[str, str | None, bool]:
     return path, preset or None, greedy
 
 
-def player_arena(spec: str):
-    """The arena (``envs.ArenaConfig``) that a ``policy:`` player's run trained in: its map, timeout and
-    rules, where it plays unless told otherwise; None for other players and for weights of no run."""
+def player_run(spec: str):
+    """The config (``league.train.config.TrainConfig``) of the run a ``policy:`` player's weights come from:
+    the arena it trained in (map, timeout, rules; where it plays unless told otherwise) and its league's
+    ``opponent_nsrl``; None for other players and for weights of no run."""
     if not spec.startswith("policy:"):
         return None
     from league.runs import owning_run, run_config
 
     run_dir = owning_run(_policy_spec(spec)[0])
-    return None if run_dir is None else run_config(run_dir).env
+    return None if run_dir is None else run_config(run_dir)

@@ -42,7 +42,7 @@ import numpy as np
 
 from league.cli import ArgumentParser
 from league.elo import bootstrap_ratings, fit_ratings, interval, superiority
-from league.store import LeagueStore, MatchRecord, PlayerRecord, StoreError
+from league.store import LeagueStore, StoredMatch, PlayerRecord, StoreError
 
 DB_NAME = "league.db"
 MIN_GAMES = 10  # rated games below which a player is listed as unrated
@@ -79,7 +79,7 @@ def credit(version: int | None, versions: list[int], names: list[str], learner: 
     return names[i]
 
 
-def credited(players: list[PlayerRecord], matches: list[MatchRecord]) -> list[MatchRecord]:
+def credited(players: list[PlayerRecord], matches: list[StoredMatch]) -> list[StoredMatch]:
     """The matches with the learner's side renamed after the version that played (:func:`credit`)."""
     versions, names, learner = version_owners(players)
     out = []
@@ -92,7 +92,7 @@ def credited(players: list[PlayerRecord], matches: list[MatchRecord]) -> list[Ma
     return out
 
 
-def fitted_ratings(players: list[PlayerRecord], matches: list[MatchRecord]) -> dict[str, float]:
+def fitted_ratings(players: list[PlayerRecord], matches: list[StoredMatch]) -> dict[str, float]:
     """The batch fit of every player (NaN without a rated game), each learner match credited to its version."""
     results = [m.as_result() for m in credited(players, matches) if m.rated]
     return fit_ratings(results, {p.name: p.anchored_rating for p in players if p.anchored},
@@ -147,13 +147,13 @@ class Board:
                 for a, b in zip(chain, chain[1:])]
 
 
-def leaderboard(players: list[PlayerRecord], matches: list[MatchRecord], bootstrap: int = 200,
+def leaderboard(players: list[PlayerRecord], matches: list[StoredMatch], bootstrap: int = 200,
                 seed: int = 0, min_games: int = MIN_GAMES) -> list[Row]:
     """One row per player, best batch rating first, unrated ones last; mirror matches left out."""
     return board(players, matches, bootstrap, seed, min_games).rows
 
 
-def board(players: list[PlayerRecord], matches: list[MatchRecord], bootstrap: int = 200, seed: int = 0,
+def board(players: list[PlayerRecord], matches: list[StoredMatch], bootstrap: int = 200, seed: int = 0,
           min_games: int = MIN_GAMES) -> Board:
     """The leaderboard, the joint bootstrap samples and the payoff table of a store's players and matches."""
     mirror = sum(not m.rated for m in matches)

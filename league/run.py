@@ -223,7 +223,11 @@ def _train_program(cfg: DictConfig) -> None:
     log.info("run %s: experiment %s, scale %s", shown_path(run_dir), config.experiment, config.scale)
     _compile_kernels(console)
     if driver is not None:  # an experiment of several training runs and measurements (league/experiments/)
-        driver(config, run_dir, stop=stop)
+        try:
+            driver(config, run_dir, stop=stop)
+        except ConfigError as err:
+            log.error("config error: %s", err)
+            sys.exit(2)
         _print_closing_lines(config, run_dir, None if stop.is_set() else "")
         return
     counters = train_run(config, run_dir, resume=config.resume is not None, stop=stop)

@@ -38,7 +38,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from league.elo import DEFAULT_RATING, MatchResult, online_update, replay_online
+from league.elo import DEFAULT_RATING, RatedGame, online_update, replay_online
 
 PLAYER_KINDS = ("learner", "snapshot", "bt", "random", "human")  # human: a person (league.play), human:<name>
 # train: the learner's training matches; eval: evaluation rounds; calibration: BT level against BT level
@@ -130,7 +130,9 @@ class PlayerRecord:
 
 
 @dataclass(frozen=True)
-class MatchRecord:
+class StoredMatch:
+    """One match as the league store keeps it (a row of its table), player A's score 1, 0.5 or 0."""
+
     id: int
     player_a: str
     player_b: str
@@ -143,8 +145,8 @@ class MatchRecord:
     purpose: str
     version: int | None = None  # the learner's policy version (updates) whose weights played; None: not the learner
 
-    def as_result(self) -> MatchResult:
-        return MatchResult(self.player_a, self.player_b, self.score_a)
+    def as_result(self) -> RatedGame:
+        return RatedGame(self.player_a, self.player_b, self.score_a)
 
     @property
     def rated(self) -> bool:
@@ -299,7 +301,7 @@ class LeagueStore:
     # -- matches -------------------------------------------------------------------
 
     def record_match(self, player_a: str, player_b: str, score_a: float, *, side_a: int, region: int, length: int,
-                     frames: int, seed: int, purpose: str = "train", version: int | None = None) -> MatchRecord:
+                     frames: int, seed: int, purpose: str = "train", version: int | None = None) -> StoredMatch:
         """Store a match and move both online ratings (none for a player against itself), in one transaction.
         ``version``: the learner's policy version (its update count) whose weights played it."""
         if purpose not in MATCH_PURPOSES:
@@ -325,7 +327,7 @@ class LeagueStore:
         return self.matches(where="id = ?", args=(cur.lastrowid,))[0]
 
     def matches(self, purpose: str | None = None, where: str | None = None, args: Iterable[Any] = (),
-                last: int | None = None) -> list[MatchRecord]:
+                last: int | None = None) -> list[StoredMatch]:
         """Matches in the order played (of ``purpose``, filtered by the SQL ``where`` with ``args``);
         with ``last``, only the latest that many."""
         clauses, params = [], list(args)
@@ -338,7 +340,7 @@ class LeagueStore:
                  + (" WHERE " + " AND ".join(clauses) if clauses else ""))
         if last is not None:
             query = f"SELECT * FROM ({query} ORDER BY id DESC LIMIT {int(last)})"
-        return [MatchRecord(*row) for row in self._db.execute(query + " ORDER BY id", params).fetchall()]
+        return [StoredMatch(*row) for row in self._db.execute(query + " ORDER BY id", params).fetchall()]
 
     def record_unfinished(self, player_a: str, player_b: str, *, side_a: int, region: int, length: int, seed: int,
                           reason: str) -> UnfinishedMatch:
@@ -412,7 +414,7 @@ class LeagueStore:
                                "ORDER BY version LIMIT 1", (int(update),)).fetchone()
         return None if row is None else Published(row[0], row[1], row[2], row[3], json.loads(row[4]))
 
-    def cut_back(self, mark: Published) -> tuple[list[MatchRecord], list[PlayerRecord]]:
+    def cut_back(self, mark: Published) -> tuple[list[StoredMatch], list[PlayerRecord]]:
         """Back to ``mark``, in one transaction: the matches, players and published versions written after
         it are deleted, it is the latest version again, the state it published (the curriculum's stage) is
         restored and the online ratings are the replay of the history left. Returns the (matches, players)
@@ -465,7 +467,7 @@ def _open_readonly(path: Path) -> sqlite3.Connection:
     return db
 
 
-def win_rate(matches: Iterable[MatchRecord], player: str, opponent: str | None = None,
+def win_rate(matches: Iterable[StoredMatch], player: str, opponent: str | None = None,
              prior_games: float = 0.0) -> tuple[float, int]:
     """(score rate of player, games) over its matches, against one opponent or
     all; draws count half; ``prior_games`` adds that many virtual games at 0.5."""

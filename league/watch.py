@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> None:
             out = out or Path("outputs") / "watch" / f"{name}.mp4"
             replay_path = out.with_suffix(".npz")
             replay = play_and_record(args.source, args.opponent, replay_path, args.seed, args.region,
-                                     config=make_config(**overrides))
+                                     arena=make_config(**overrides))
             print(f"{replay.meta['players'][0]} vs {replay.meta['players'][1]}: {replay.meta['outcome']} after "
                   f"{replay.steps} steps; replay {replay_path}")
         write(replay, out, args.view, args.start, args.end, args.size)

@@ -435,9 +435,9 @@ def league_arena():
 
 def win_rate(env, a, b, matches):
     results = play_matches(make_player_factory(a), make_player_factory(b), seeds=range(matches),
-                           regions=range(8), env=env)
+                           regions=range(8), arena=env.config)
     assert results.matches == matches
-    assert set(r.region for r in results.records) == set(range(8))
+    assert set(r.region for r in results.outcomes) == set(range(8))
     return results
 
 

@@ -17,12 +17,14 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from league.bt import load_level
-from league.manager import EvalMatch, LeagueManager, open_league
+from league.manager import LeagueManager, open_league
+from league.match import LOSS, WIN, MatchOutcome
 from league.matchmaking import curriculum_floor, next_curriculum_stage
 from league.players import BTPlayer, RandomPlayer
 from league.train.config import (CollectorConfig, ConfigError, CurriculumStage, LeagueConfig, TrainConfig, check,
                                  register_schema, to_train_config)
-from league.train.opponents import BT, MIRROR, RANDOM, LeagueSource, Matchup, StageSource, stage_player
+from league.matchmaking import BT, MIRROR, RANDOM, stage_level, stage_options, stage_player
+from league.train.opponents import LeagueSource, Matchup
 from models.config import load_model_config
 
 MODEL = load_model_config("small")
@@ -59,7 +61,8 @@ class ScriptedEvaluator:
     def __call__(self, networks, stage, matches, seed):
         wins = round(self.rates[len(self.asked)] * matches)
         self.asked.append(stage)
-        return [EvalMatch(region=i % 8, learner_slot=i % 2, seed=seed + i, steps=20, outcome=1 if i < wins else -1)
+        return [MatchOutcome(index=i, seed=seed + i, region=i % 8, players=("learner", stage.opponent), side_a=i % 2,
+                             outcome=WIN if i < wins else LOSS, length=20, shots=(0, 0), hits=(0, 0))
                 for i in range(matches)]
 
 
@@ -186,15 +189,15 @@ def test_the_match_env_resets_the_arena_with_the_matchup_options():
 
     env = MatchEnv(make_config({"map_size": [200.0, 160.0], "max_steps": 30}), 2, source, seed=0)
     resets = []
-    for lane in env.lanes:
-        def record(seed=None, options=None, reset=lane.arena.reset):
-            resets.append(dict(options))
+    for arena in env.pool.arenas:
+        def record(seed=None, options=None, reset=arena.reset):
+            resets.append({k: v for k, v in options.items() if k != "nsrl_agents"})  # (league.match decides those)
             return reset(seed=seed, options=options)
 
-        lane.arena.reset = record
+        arena.reset = record
     env.reset()
     assert resets == [{**options, "region": 3}, {**options, "region": 4}]
-    assert [lane.region for lane in env.lanes] == [3, 4]
+    assert [playing.region for playing in env.pool.playing] == [3, 4]
 
 
 def test_an_evaluation_round_plays_the_stage_and_repeats_with_the_seed():
@@ -204,11 +207,10 @@ def test_an_evaluation_round_plays_the_stage_and_repeats_with_the_seed():
 
     policy = build_policy(MODEL)
     arena = make_config({"map_size": [200.0, 160.0], "max_steps": 20})
-    source = StageSource(STAGES[2], arena.decision_hz)
-    matchup = source(0, np.random.default_rng(0))
-    assert matchup.player.level.reaction_s == 2.0 and matchup.options == {"intel_ping_s": 0.0, "penalty_scale": 0.5}
+    assert stage_level(STAGES[2]).reaction_s == 2.0
+    assert stage_options(STAGES[2]) == {"intel_ping_s": 0.0, "penalty_scale": 0.5}
     first = evaluation_matches(policy, arena, STAGES[0], matches=3, lanes=2, seed=5)
-    assert len(first) == 3 and all(0 < m.steps <= 20 for m in first)
+    assert len(first) == 3 and all(0 < m.length <= 20 for m in first)
     assert evaluation_matches(policy, arena, STAGES[0], matches=3, lanes=2, seed=5) == first
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from league.elo import (
-    MatchResult, bootstrap_intervals, bootstrap_ratings, expected_score, fit_ratings, online_update, replay_online,
+    RatedGame, bootstrap_intervals, bootstrap_ratings, expected_score, fit_ratings, online_update, replay_online,
     superiority,
 )
 
@@ -47,7 +47,7 @@ def simulate(true, games_per_pair, rng):
             for _ in range(games_per_pair):
                 u = rng.random()
                 score = 1.0 if u < p - draw / 2 else (0.5 if u < p + draw / 2 else 0.0)
-                results.append(MatchResult(a, b, score))
+                results.append(RatedGame(a, b, score))
     rng.shuffle(results)
     return results
 
@@ -78,13 +78,13 @@ def test_batch_fit_does_not_depend_on_the_order_of_play():
 
 
 def test_an_unbeaten_player_gets_a_finite_rating():
-    fit = fit_ratings([MatchResult("a", "b", 1.0)] * 20)
+    fit = fit_ratings([RatedGame("a", "b", 1.0)] * 20)
     assert np.isfinite(fit["a"]) and fit["a"] > fit["b"]
 
 
 def test_a_player_against_itself_is_not_rated():
-    results = [MatchResult("a", "b", 1.0), MatchResult("a", "b", 0.0), MatchResult("a", "b", 1.0)]
-    with_mirror = results + [MatchResult("a", "a", 1.0)] * 10
+    results = [RatedGame("a", "b", 1.0), RatedGame("a", "b", 0.0), RatedGame("a", "b", 1.0)]
+    with_mirror = results + [RatedGame("a", "a", 1.0)] * 10
     assert fit_ratings(with_mirror) == fit_ratings(results)
     assert replay_online(with_mirror) == replay_online(results)
 
@@ -92,7 +92,7 @@ def test_a_player_against_itself_is_not_rated():
 def test_replay_online_chains_the_online_updates_from_the_start_ratings():
     a, b = online_update(1000.0, 800.0, 1.0, 16.0, False, True)
     a, b = online_update(a, b, 0.5, 16.0, False, True)
-    ratings = replay_online([MatchResult("a", "bt", 1.0), MatchResult("a", "bt", 0.5)], anchors={"bt": 800.0})
+    ratings = replay_online([RatedGame("a", "bt", 1.0), RatedGame("a", "bt", 0.5)], anchors={"bt": 800.0})
     assert ratings == {"a": a, "bt": 800.0}
 
 
@@ -109,7 +109,7 @@ def test_the_prior_does_not_pull_a_strong_player_down():
             for i in range(10):
                 opponent = "bt_hard" if i % 2 == 0 or k == 0 else versions[rng.integers(k)]
                 p = expected_score(1500.0, anchors.get(opponent, 1500.0))
-                results.append(MatchResult(version, opponent, float(rng.random() < p)))
+                results.append(RatedGame(version, opponent, float(rng.random() < p)))
         fit = fit_ratings(results, anchors)
         errors.append(np.mean([fit[v] - 1500.0 for v in versions]))
         if seed < 10:
@@ -138,7 +138,7 @@ def test_the_bt_levels_are_rated_around_one_anchor_from_their_own_matches():
 
 
 def test_a_player_without_a_rated_match_has_no_rating_and_a_group_without_anchor_is_centred():
-    fit = fit_ratings([MatchResult("a", "b", 1.0), MatchResult("a", "b", 0.0), MatchResult("x", "x", 1.0)],
+    fit = fit_ratings([RatedGame("a", "b", 1.0), RatedGame("a", "b", 0.0), RatedGame("x", "x", 1.0)],
                       {"bt": 900.0}, players=["idle", "x"])
     assert np.isnan(fit["idle"]) and np.isnan(fit["x"]) and fit["bt"] == 900.0
     assert fit["a"] + fit["b"] == pytest.approx(2000.0)

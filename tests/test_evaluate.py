@@ -8,7 +8,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from envs import make_config
 from league import evaluate
 from league.evaluate import describe, main
-from league.match import A, B, DRAW, MatchRecord, MatchResults
+from league.match import DRAW, LOSS, WIN, MatchOutcome, MatchResults
 from league.train.checkpoints import save_checkpoint
 from league.train.config import TrainConfig
 from models.config import load_model_config
@@ -46,16 +46,19 @@ def test_a_run_is_evaluated_in_the_arena_it_trained_in(tmp_path, monkeypatch):
     config = TrainConfig()
     config.model = load_model_config("small")
     config.env = make_config(map_size=(200.0, 160.0), max_steps=80, nsrl={"navmesh": False, "shooting_rules": False})
+    config.league.opponent_nsrl = False
     (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
     save_checkpoint(tmp_path / "checkpoints", {"networks": build_policy(config.model).networks.state_dict(),
                                                "counters": {"frames": 256, "updates": 1}}, 1, keep=5)
     arenas = []
     monkeypatch.setattr(evaluate, "play_matches",
-                        lambda a, b, seeds, config, replays=None: arenas.append(config) or _results(1, 0, 0))
+                        lambda a, b, seeds, arena, opponent_nsrl, **k: arenas.append((arena, opponent_nsrl)) or
+                        _results(1, 0, 0))
     main([str(tmp_path), "--matches", "1"])
     main([str(tmp_path), "--matches", "1", "--max-steps", "40"])
-    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
-        ((200.0, 160.0), 80, False, False), ((200.0, 160.0), 40, False, False)]
+    # ... and the BT opponent gets the NSRL rules only if it had them in training (league.opponent_nsrl)
+    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules, rules) for a, rules in arenas] == [
+        ((200.0, 160.0), 80, False, False, False), ((200.0, 160.0), 40, False, False, False)]
 
 
 def _small_run(run_dir):
@@ -65,6 +68,7 @@ def _small_run(run_dir):
     config = TrainConfig()
     config.model = load_model_config("small")
     config.env = make_config(map_size=(200.0, 160.0), max_steps=80, nsrl={"navmesh": False, "shooting_rules": False})
+    config.league.opponent_nsrl = False
     run_dir.mkdir()
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(config)))
     networks = build_policy(config.model).networks
@@ -83,11 +87,13 @@ def test_a_policy_player_from_a_run_has_its_sizes_and_plays_in_its_arena(tmp_pat
     assert make_player_factory(spec)().frozen.policy.config == load_model_config("small")
     arenas = []
     monkeypatch.setattr(evaluate, "play_matches",
-                        lambda a, b, seeds, config, replays=None: arenas.append(config) or _results(1, 0, 0))
+                        lambda a, b, seeds, arena, opponent_nsrl, **k: arenas.append((arena, opponent_nsrl)) or
+                        _results(1, 0, 0))
     main([spec, "--matches", "1"])
     main([spec, "--matches", "1", "--max-steps", "40"])  # told otherwise
-    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules) for a in arenas] == [
-        ((200.0, 160.0), 80, False, False), ((200.0, 160.0), 40, False, False)]
+    # ... and the BT opponent gets the NSRL rules only if it had them in training (league.opponent_nsrl)
+    assert [(a.map_size, a.max_steps, a.nsrl.navmesh, a.nsrl.shooting_rules, rules) for a, rules in arenas] == [
+        ((200.0, 160.0), 80, False, False, False), ((200.0, 160.0), 40, False, False, False)]
 
 
 def test_a_policy_player_that_names_nothing_is_refused_saying_what_was_expected(tmp_path, capsys):
@@ -105,9 +111,9 @@ def test_a_directory_that_is_not_a_run_is_refused(tmp_path):
 
 
 def _results(wins: int, draws: int, losses: int) -> MatchResults:
-    winners = [A] * wins + [DRAW] * draws + [B] * losses
-    return MatchResults(tuple(MatchRecord(index=i, seed=i, region=0, players=("p", "q"), side_a=0, winner=w, length=1,
-                                          shots=(0, 0), hits=(0, 0)) for i, w in enumerate(winners)))
+    outcomes = [WIN] * wins + [DRAW] * draws + [LOSS] * losses
+    return MatchResults(tuple(MatchOutcome(index=i, seed=i, region=0, players=("p", "q"), side_a=0, outcome=w,
+                                           length=1, shots=(0, 0), hits=(0, 0)) for i, w in enumerate(outcomes)))
 
 
 def test_the_printed_interval_is_the_wilson_interval_of_a_known_binomial_case():

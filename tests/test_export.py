@@ -226,13 +226,13 @@ def test_onnx_and_policy_players_of_the_same_weights_give_the_same_100_matches_g
     _, snapshot, path = small
     seeds = range(100)
     policy = play_matches(make_player_factory(f"policy:{snapshot}@small:greedy"), make_player_factory("bt_easy"),
-                          seeds=seeds, env=arena)
+                          seeds=seeds, arena=arena.config)
     exported = play_matches(make_player_factory(f"onnx:{path}:greedy"), make_player_factory("bt_easy"),
-                            seeds=seeds, env=arena)
-    strip = lambda r: [(x.seed, x.region, x.side_a, x.winner, x.length, x.shots, x.hits) for x in r.records]  # noqa: E731
+                            seeds=seeds, arena=arena.config)
+    strip = lambda r: [(x.seed, x.region, x.side_a, x.outcome, x.length, x.shots, x.hits) for x in r.outcomes]  # noqa: E731
     assert strip(exported) == strip(policy)
     # the matches are not all alike, and the exported player acts (it shoots)
-    assert len({x.length for x in policy.records}) > 1 and len({x.winner for x in policy.records}) > 1
+    assert len({x.length for x in policy.outcomes}) > 1 and len({x.outcome for x in policy.outcomes}) > 1
     assert policy.shots[0] > 0
 
 

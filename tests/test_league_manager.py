@@ -9,10 +9,11 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from league.manager import EvalMatch, LeagueManager, open_league
+from league.manager import LeagueManager, open_league
+from league.match import LOSS, WIN, MatchOutcome
 from league.train.config import CollectorConfig, CurriculumStage, LeagueConfig, TrainConfig
-from league.train.metrics import MatchRecord
-from league.train.opponents import BT, MIRROR, SNAPSHOT
+from league.train.metrics import TrainingMatch
+from league.matchmaking import BT, MIRROR, SNAPSHOT
 from models.config import load_model_config
 from models.policy import build_policy
 
@@ -27,8 +28,8 @@ def config(**league) -> TrainConfig:
                        collector=CollectorConfig(workers=1, lanes=4, steps_per_batch=64, total_frames=2560))
 
 
-def match(kind: int, opponent_id: int, outcome: int, region: int = 0) -> MatchRecord:
-    return MatchRecord(opponent_kind=kind, opponent_id=opponent_id, region=region, learner_slot=0, seed=1, steps=30,
+def match(kind: int, opponent_id: int, outcome: int, region: int = 0) -> TrainingMatch:
+    return TrainingMatch(opponent_kind=kind, opponent_id=opponent_id, region=region, learner_slot=0, seed=1, steps=30,
                        outcome=outcome, episode_return=0.0, reward_terms=(), shots=0, hits=0, navmesh_steps=0)
 
 
@@ -46,7 +47,8 @@ class FakeEvaluator:
         wins = round(self.rates[len(self.asked)] * matches)
         self.asked.append(stage.opponent)
         self.stages.append(stage)
-        return [EvalMatch(region=i % 8, learner_slot=i % 2, seed=seed + i, steps=20, outcome=1 if i < wins else -1)
+        return [MatchOutcome(index=i, seed=seed + i, region=i % 8, players=("learner", stage.opponent), side_a=i % 2,
+                             outcome=WIN if i < wins else LOSS, length=20, shots=(0, 0), hits=(0, 0))
                 for i in range(matches)]
 
 
@@ -157,8 +159,8 @@ def test_evaluation_matches_give_each_match_and_repeat_with_the_seed(networks):
     before = torch.get_rng_state()
     first = evaluation_matches(policy, arena, "bt_easy", matches=5, lanes=2, seed=3)
     assert torch.equal(torch.get_rng_state(), before)  # the run's own random stream is left alone
-    assert len(first) == 5 and all(m.outcome in (-1, 0, 1) and 0 <= m.region < 8 and 0 < m.steps <= 30 for m in first)
-    assert {m.learner_slot for m in first} == {0, 1}
+    assert len(first) == 5 and all(m.outcome in (-1, 0, 1) and 0 <= m.region < 8 and 0 < m.length <= 30 for m in first)
+    assert {m.side_a for m in first} == {0, 1}
     assert evaluation_matches(policy, arena, "bt_easy", matches=5, lanes=2, seed=3) == first
 
 
@@ -328,17 +330,17 @@ def test_snapshot_paths_are_relative_to_the_run_so_a_moved_run_reads_its_own_fil
 
 def test_calibration_plays_the_levels_as_training_does_without_the_nsrl_rules_when_opponents_lack_them(
         tmp_path, monkeypatch):
-    import league.match
+    import league.manager
     from league.match import MatchResults
 
     asked = []
-    monkeypatch.setattr(league.match, "play_matches",
-                        lambda *a, reset_options=None, **k: asked.append(reset_options) or MatchResults())
-    for opponent_nsrl, expected in ((True, None), (False, {"nsrl_agents": []})):
+    monkeypatch.setattr(league.manager, "play_matches",
+                        lambda *a, opponent_nsrl=True, **k: asked.append(opponent_nsrl) or MatchResults())
+    for opponent_nsrl in (True, False):
         asked.clear()
         run = tmp_path / str(opponent_nsrl)
         open_league(config(calibration_matches=2, opponent_nsrl=opponent_nsrl), run).close()
-        assert asked == [expected] * 3
+        assert asked == [opponent_nsrl] * 3
 
 
 def test_a_second_run_of_the_same_arena_takes_its_calibration_from_the_cache(tmp_path, monkeypatch):

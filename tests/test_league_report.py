@@ -12,7 +12,7 @@ import pytest
 
 from league.elo import bootstrap_ratings, expected_score, fit_ratings, interval
 from league.report import board, credited, leaderboard, main, markdown, plot_ratings, report
-from league.store import LeagueStore, MatchRecord, PlayerRecord
+from league.store import LeagueStore, StoredMatch, PlayerRecord
 
 BT = {"bt_easy": 800.0, "bt_medium": 1000.0, "bt_hard": 1200.0}
 
@@ -37,7 +37,7 @@ def rising_league(seed: int, every: int = 10, snapshots: int = 10, per_update: i
         for _ in range(per_update):
             opponent = pool[rng.integers(len(pool))] if pool and rng.random() < 0.6 else list(BT)[rng.integers(3)]
             won = rng.random() < expected_score(700 + 975 * version / last, true[opponent])
-            matches.append(MatchRecord(len(matches) + 1, "learner", opponent, 0, 0, float(won), 1, 100 * version,
+            matches.append(StoredMatch(len(matches) + 1, "learner", opponent, 0, 0, float(won), 1, 100 * version,
                                        len(matches), "train", version))
     true["snap-100"] = 1675.0  # taken at the end: it plays no match as itself
     players.append(PlayerRecord("snap-100", "snapshot", 100 * last, "learner", None, None, 1000.0,
@@ -64,8 +64,8 @@ def test_a_learner_match_counts_for_the_nearest_snapshot_and_the_newest_versions
     players = [PlayerRecord("learner", "learner", 0, None, None, None, 1000.0, {}),
                PlayerRecord("bt_easy", "bt", 0, None, None, 800.0, 800.0, {})]
     players += [PlayerRecord(f"snap-{v}", "snapshot", v, "learner", None, None, 1000.0, {}) for v in (10, 20)]
-    matches = [MatchRecord(v, "learner", "bt_easy", 0, 0, 1.0, 1, v, v, "train", v) for v in (0, 14, 15, 24, 25)]
-    matches.append(MatchRecord(99, "learner", "learner", 0, 0, 1.0, 1, 30, 99, "train", 30))  # mirror
+    matches = [StoredMatch(v, "learner", "bt_easy", 0, 0, 1.0, 1, v, v, "train", v) for v in (0, 14, 15, 24, 25)]
+    matches.append(StoredMatch(99, "learner", "learner", 0, 0, 1.0, 1, 30, 99, "train", 30))  # mirror
     assert [m.player_a for m in credited(players, matches)] == [
         "snap-10", "snap-10", "snap-20", "snap-20", "learner", "learner"]
     assert not credited(players, matches)[-1].rated
@@ -249,7 +249,7 @@ def test_the_chart_draws_snapshots_at_their_frames_the_learner_apart_and_no_unpl
 def test_a_player_above_every_bt_level_is_reported_by_its_lower_bound():
     players = [PlayerRecord("learner", "learner", 0, None, None, None, 1000.0, {})]
     players += [PlayerRecord(n, "bt", 0, None, None, r, r, {}) for n, r in BT.items()]
-    matches = [MatchRecord(i, "learner", "bt_hard", 0, 0, 1.0 if i % 10 else 0.0, 1, 0, i, "eval", 0)
+    matches = [StoredMatch(i, "learner", "bt_hard", 0, 0, 1.0 if i % 10 else 0.0, 1, 0, i, "eval", 0)
                for i in range(60)]
     b = board(players, matches, bootstrap=50)
     learner = next(r for r in b.rows if r.player.name == "learner")

@@ -8,7 +8,8 @@ import pytest
 from league.elo import BT_ANCHORS
 from league.store import LeagueStore
 from league.train.config import CurriculumStage, LeagueConfig
-from league.train.opponents import BT, MIRROR, SNAPSHOT, LeagueSource
+from league.matchmaking import BT, MIRROR, SNAPSHOT
+from league.train.opponents import LeagueSource
 from models.config import load_model_config
 from models.policy import build_policy
 from models.snapshots import save_policy_weights
@@ -125,7 +126,7 @@ def test_a_worker_keeps_a_bounded_number_of_snapshot_networks(tmp_path, weights)
 def test_a_policy_opponent_samples_from_its_own_stream_and_leaves_the_workers_untouched(weights):
     import torch
 
-    from league.train.opponents import FrozenPolicy, PolicyPlayer
+    from league.players import FrozenPolicy, PolicyPlayer
     from envs import parallel_env
 
     env = parallel_env(map_size=(200.0, 160.0), max_steps=30)

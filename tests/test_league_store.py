@@ -94,10 +94,10 @@ def test_report_writes_the_leaderboard_and_the_picture(tmp_path):
 
 
 def test_leaderboard_counts_wins_draws_and_losses():
-    from league.store import MatchRecord, PlayerRecord
+    from league.store import StoredMatch, PlayerRecord
     players = [PlayerRecord("a", "learner", 0, None, None, None, 1000, {}),
                PlayerRecord("b", "bt", 0, None, None, 900.0, 900, {})]
-    matches = [MatchRecord(i, "a", "b", 0, 0, s, 1, 0, i, "eval") for i, s in enumerate([1.0, 0.5, 0.0, 1.0])]
+    matches = [StoredMatch(i, "a", "b", 0, 0, s, 1, 0, i, "eval") for i, s in enumerate([1.0, 0.5, 0.0, 1.0])]
     row = next(r for r in leaderboard(players, matches, bootstrap=0) if r.player.name == "a")
     assert (row.wins, row.draws, row.losses) == (2, 1, 1) and row.vs_bt["b"] == pytest.approx(0.625)
 

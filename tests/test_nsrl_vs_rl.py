@@ -17,7 +17,8 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 import league.experiments.nsrl_vs_rl as experiment
 from league.train.checkpoints import list_checkpoints, read_checkpoint
-from league.train.config import register_schema, to_train_config
+from league.train.config import ConfigError, register_schema, to_train_config
+from league.train.loop import Counters
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ("winrate.png", "coverage.png", "bullets.png")
@@ -61,20 +62,18 @@ def test_a_timed_arm_keeps_its_curve_points_by_the_clock_and_its_final_weights(t
     (tmp_path / "snapshots").mkdir()
     fpb = config.frames_per_batch
     for update, seconds in enumerate([0, 100, 160, 200, 299, 310, 450, 599], start=1):
-        take(networks, experiment.Counters(frames=update * fpb, updates=update, seconds=seconds))
+        take(networks, Counters(frames=update * fpb, updates=update, seconds=seconds))
     assert [f // fpb for f, _ in experiment.snapshots(tmp_path)] == [3, 6, 7]  # 150 s, 300 s, 450 s passed
     take = experiment._snapshotter(config, tmp_path)  # resumed from the checkpoint at update 5
     for update, seconds in [(6, 290), (7, 320), (8, 460)]:
-        take(networks, experiment.Counters(frames=update * fpb, updates=update, seconds=seconds))
+        take(networks, Counters(frames=update * fpb, updates=update, seconds=seconds))
     assert [f // fpb for f, _ in experiment.snapshots(tmp_path)] == [3, 7, 8]
 
 
 def test_an_opponent_that_is_not_one_bt_level_is_a_config_error(caplog):
     config = _config("league=mixed")
-    with pytest.raises(SystemExit) as stopped:
+    with pytest.raises(ConfigError, match="nsrl_vs_rl expects league.source=fixed with one opponent of kind bt"):
         experiment.run(config, Path("/nonexistent"))
-    assert stopped.value.code == 2
-    assert "nsrl_vs_rl expects league.source=fixed with one opponent of kind bt" in caplog.text
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +151,8 @@ def test_a_smoke_run_writes_the_three_figures_the_results_and_tensorboard_images
     for name in FIGURES:
         assert (run_dir / name).stat().st_size > 10_000
     results = json.loads((run_dir / "results.json").read_text())
-    assert set(results["arms"]) == {"nsrl", "rl"} and results["total_frames"] == 2560
+    assert set(results["arms"]) == {"nsrl", "rl"} and results["budget"] == "2,560 frames per arm"
+    assert all(results["arms"][arm]["frames"] == 2560 for arm in ("nsrl", "rl"))
     for arm in ("nsrl", "rl"):  # each arm is a normal run: python -m league.evaluate RUN_DIR/ARM works on it
         assert (run_dir / arm / "config.yaml").is_file() and _frames(run_dir / arm) == 2560
     events = EventAccumulator(str(run_dir / "tensorboard"))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from league.evaluate import main as evaluate_main
-from league.match import play_matches
+from league.match import DRAW, LOSS, WIN, play_matches
 from league.players import make_player_factory
 from league.replay import AGENT_FIELDS, Replay, ReplayError, arena_map_for, resimulate
 
@@ -19,7 +19,7 @@ def fight(tmp_path_factory):
     out = tmp_path_factory.mktemp("replays")
     results = play_matches(make_player_factory("bt_easy"), make_player_factory("random"), seeds=[0],
                            regions=[0], replays=out, **SMALL)
-    return results.records[0], Replay.load(out / "match_0000_seed_0.npz")
+    return results.outcomes[0], Replay.load(out / "match_0000_seed_0.npz")
 
 
 def test_resimulating_a_replay_from_its_seed_and_actions_gives_the_same_states(fight):
@@ -38,8 +38,8 @@ def test_a_replay_holds_the_match_its_players_by_spawn_slot_and_the_outcome(figh
     by_agent = record.players if record.side_a == 0 else record.players[::-1]
     assert meta["players"] == list(by_agent)
     assert meta["map"]["size"] == [200.0, 160.0] and meta["map"]["seed"] == 0 and meta["map"]["file"] is None
-    winner_player = {0: 0, 1: 1, -1: -1}[record.winner]
-    assert meta["winner_agent"] == (-1 if winner_player < 0 else (record.side_a ^ winner_player))
+    winner_agent = {WIN: record.side_a, LOSS: 1 - record.side_a, DRAW: -1}[record.outcome]
+    assert meta["winner_agent"] == winner_agent
     assert replay.agents.shape == (record.length + 1, 2, len(AGENT_FIELDS))
     assert replay.actions.shape == (record.length, 2, 9) and replay.depth.shape == (record.length + 1, 2, 40, 80)
     # rounds fired and hits agree with the match record
@@ -99,7 +99,7 @@ def test_a_five_minute_match_replay_is_under_2_mb(tmp_path):
     results = play_matches(make_player_factory("random"), make_player_factory("random"), seeds=[1], regions=[0],
                            replays=tmp_path, map_size=(200.0, 160.0), max_steps=3000,
                            combatant={"max_health": 1e9})
-    assert results.records[0].length == 3000
+    assert results.outcomes[0].length == 3000
     assert (tmp_path / "match_0000_seed_1.npz").stat().st_size < 2_000_000
 
 

@@ -8,8 +8,9 @@ import pytest
 
 from envs import make_config, parallel_env
 from envs import spaces as sp
+from league.match import MatchSpec
 from league.experiments.scenarios import (
-    Episode, coverage_arena, coverage_episodes, range_arena, range_episodes, record, with_rules,
+    coverage_arena, coverage_episodes, range_arena, range_distance, range_episodes, record, with_rules,
 )
 from league.figures import coverage_counts, coverage_fraction, impact_offsets, walkable_cells
 from league.players import BTPlayer
@@ -55,7 +56,8 @@ def static_target():
 def test_a_player_walking_a_known_route_visits_exactly_its_cells():
     arena = make_config(terrain="flat", map_size=(100.0, 80.0), max_steps=170)
     # 0.35 m a step at run speed: from x = 3 to 45 along y = 55, then north to y = 69
-    rec = record(Walker, static_target, arena, [Episode(seed=0, spawn=((3.0, 55.0, 0.0), (90.0, 10.0, 0.0)))])
+    spawn = [(3.0, 55.0, 0.0), (90.0, 10.0, 0.0)]
+    rec = record(Walker, static_target, arena, [MatchSpec(seed=0, options={"spawn": spawn})])
     assert rec.positions[0][-1] == pytest.approx((45.0, 69.0), abs=1e-4)
     counts = coverage_counts(rec.positions[0], 100.0, 80.0, cell=10.0)
     expected = np.zeros((8, 10), bool)
@@ -80,7 +82,7 @@ def test_coverage_matches_spawn_anywhere_and_last_long():
     arena = coverage_arena(make_config(), 5000)
     assert arena.spawn_area == "map" and arena.max_steps == 5000
     episodes = coverage_episodes(4, seed=7)
-    assert [e.seed for e in episodes] == [7, 8, 9, 10] and [e.learner_slot for e in episodes] == [0, 1, 0, 1]
+    assert [e.seed for e in episodes] == [7, 8, 9, 10] and [e.side_a for e in episodes] == [0, 1, 0, 1]
 
 
 def _range(rules: bool, distances=(10.0, 25.0, 50.0), **rifle):
@@ -96,11 +98,11 @@ def test_with_the_shooting_rule_on_every_impact_in_the_range_lies_in_the_confide
         assert len(shots) >= 25
         offsets = impact_offsets(shots[:, 0:3], shots[:, 3:6], shots[:, 7:10])
         span = np.linalg.norm(shots[:, 7:10] - shots[:, 0:3], axis=1)
-        assert span == pytest.approx(np.hypot(episode.distance, 1.62 - 1.175), abs=1e-3)  # eye to torso centre
+        assert span == pytest.approx(np.hypot(range_distance(episode), 1.62 - 1.175), abs=1e-3)  # eye to torso centre
         radius = np.hypot(offsets[:, 0], offsets[:, 1])
         assert (radius <= span * math.tan(RULE_ANGLE) * (1 + 1e-3)).all()
         assert radius.max() > 0.5 * span.max() * math.tan(RULE_ANGLE)  # the region is used, not only its centre
-        if episode.distance == 10.0:  # the region (27 cm) is about the torso's size: most rounds hit
+        if range_distance(episode) == 10.0:  # the region (27 cm) is about the torso's size: most rounds hit
             assert (shots[:, 6] >= 0).mean() >= 0.75
 
 
@@ -155,10 +157,10 @@ def test_range_episodes_put_the_player_at_the_centre_facing_the_target_from_both
     arena = range_arena(make_config(), 100)
     assert arena.terrain == "flat" and arena.max_steps == 100 and arena.combatant.max_health >= 1e9
     episodes = range_episodes(arena, [10.0, 30.0], 2, seed=5)
-    assert [(e.distance, e.learner_slot) for e in episodes] == [(10.0, 0), (10.0, 1), (30.0, 0), (30.0, 1)]
+    assert [(range_distance(e), e.side_a) for e in episodes] == [(10.0, 0), (10.0, 1), (30.0, 0), (30.0, 1)]
     second = episodes[1]
-    assert second.spawn[second.learner_slot] == (500.0, 200.0, 0.0)
-    assert second.spawn[0] == (510.0, 200.0, math.pi)
+    assert second.options["spawn"][second.side_a] == (500.0, 200.0, 0.0)
+    assert second.options["spawn"][0] == (510.0, 200.0, math.pi)
     with pytest.raises(ValueError, match="paper.range_distances: 600 m does not fit a 1000 m wide map"):
         range_episodes(arena, [600.0], 1, seed=0)
 
@@ -179,11 +181,11 @@ def test_a_recording_can_keep_every_episode_as_a_replay_that_resimulates(tmp_pat
     from league.replay import Replay, resimulate
 
     arena = make_config({"map_size": [200.0, 160.0], "max_steps": 40})
-    episodes = [Episode(seed=s, learner_slot=s % 2, region=s % 8) for s in range(3)]
+    episodes = [MatchSpec(seed=s, side_a=s % 2, region=s % 8) for s in range(3)]
     rec = record(lambda: BTPlayer("bt_easy"), static_target, arena, episodes, lanes=2, replays=tmp_path)
-    files = sorted(tmp_path.glob("episode_*.npz"))
+    files = sorted(tmp_path.glob("match_*.npz"))
     assert len(files) == 3
-    for path, match in zip(files, rec.results.records):
+    for path, match in zip(files, rec.results.outcomes):
         replay = Replay.load(path)
         assert replay.steps == match.length and replay.meta["seed"] == match.seed
         assert replay.meta["players"][match.side_a] == "bt_easy"  # the measured player on its own agent

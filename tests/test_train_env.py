@@ -14,9 +14,9 @@ from envs import AGENTS, make_config
 from envs import spaces as sp
 from league.train.config import OpponentEntry
 from league.train.match_env import LEARNER, OPPONENT, MatchEnv
-from league.train.opponents import (
-    BT, MIRROR, RANDOM, SNAPSHOT, FixedMixture, FrozenPolicy, Matchup, PolicyPlayer, act_all,
-)
+from league.matchmaking import BT, MIRROR, RANDOM, SNAPSHOT
+from league.players import FrozenPolicy, PolicyPlayer, act_all
+from league.train.opponents import FixedMixture, Matchup
 from models.config import load_model_config
 from models.policy import build_policy
 from models.snapshots import save_policy_weights
@@ -91,7 +91,7 @@ def test_a_player_opponent_acts_on_seat_one_from_its_own_observation(small):
     td.set(("player", "action"), _policy_action(td))
     env.step(td)
     np.testing.assert_array_equal(spy.seen[0]["basic"], observed)
-    arena = env.lanes[0].arena
+    arena = env.pool.arenas[0]
     assert np.array_equal(arena.core.prev_action[AGENTS.index(opponent_agent)], sp.NOOP_ACTION)
     assert td.get(("player", "learner"))[0, :, 0].tolist() == [True, False]
     assert int(td.get("opponent_id")[0, 0]) == 7 and len(spy.seeds) == 1
@@ -157,7 +157,7 @@ def test_bt_opponents_are_fresh_behaviour_tree_players_of_their_level(small):
 def _observation(seed: int) -> dict:
     env = MatchEnv(ARENA, 1, lambda lane, rng: Matchup(kind=MIRROR, opponent_id=0, player=None), seed=seed)
     env.reset()
-    return env.lanes[0].observations[AGENTS[0]]
+    return env.pool.playing[0].observations[AGENTS[0]]
 
 
 def test_policy_players_of_one_snapshot_act_in_one_batch_as_they_would_alone(small, tmp_path):
@@ -210,11 +210,11 @@ def test_the_nsrl_rules_reach_the_opponent_only_when_asked(small, opponent_nsrl)
     masks = data.get(("player", "observation", "head_masks"))[..., navmesh]
     mirror = (data.get("opponent_kind") == MIRROR)[..., 0]
     assert mirror.any() and (~mirror).any()
-    for lane in env.lanes:  # the matches in progress
-        rules = lane.arena.core.state[:, S_NSRL]
+    for lane, arena, playing in zip(env.lanes, env.pool.arenas, env.pool.playing):  # the matches in progress
+        rules = arena.core.state[:, S_NSRL]
         expected = opponent_nsrl or lane.matchup.kind == MIRROR
-        assert rules[AGENTS.index(lane.agent(LEARNER))] == 1.0
-        assert rules[AGENTS.index(lane.agent(OPPONENT))] == float(expected)
+        assert rules[AGENTS.index(playing.agents[LEARNER])] == 1.0
+        assert rules[AGENTS.index(playing.agents[OPPONENT])] == float(expected)
     opponent_masks = masks[~mirror][:, OPPONENT]
     assert opponent_masks.any() if opponent_nsrl else not opponent_masks.any()
     assert masks[..., LEARNER, :].any()

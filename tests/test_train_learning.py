@@ -16,8 +16,9 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from league.train.checkpoints import list_checkpoints, read_checkpoint
-from league.train.config import OpponentEntry, register_schema, to_train_config
-from league.train.evaluate import Evaluation, evaluate
+from league.evaluate import evaluate_policy
+from league.match import MatchResults
+from league.train.config import register_schema, to_train_config
 from league.train.loop import train
 from models.policy import build_policy
 
@@ -25,7 +26,7 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 MATCHES = 200  # evaluation matches before and after
 
 
-def _z(before: Evaluation, after: Evaluation) -> float:
+def _z(before: MatchResults, after: MatchResults) -> float:
     """Two-proportion z statistic of the win rates (pooled)."""
     p = (before.wins + after.wins) / (before.matches + after.matches)
     se = math.sqrt(p * (1 - p) * (1 / before.matches + 1 / after.matches))
@@ -55,13 +56,13 @@ def test_training_against_a_random_player_raises_the_win_rate_clearly(tmp_path):
     torch.set_num_threads(1)
     torch.manual_seed(config.seed)  # the initialisation train() starts from
     policy = build_policy(config.model)
-    opponent = OpponentEntry(kind="random")
-    before = evaluate(policy, config.env, opponent, MATCHES, lanes=20, seed=1234)
+    opponent = "random"
+    before = evaluate_policy(policy, config.env, opponent, MATCHES, lanes=20, seed=1234)
 
     train(config, tmp_path)
     state = read_checkpoint(list_checkpoints(tmp_path / "checkpoints")[-1])
     policy.networks.load_state_dict(state["networks"])
-    after = evaluate(policy, config.env, opponent, MATCHES, lanes=20, seed=1234)
+    after = evaluate_policy(policy, config.env, opponent, MATCHES, lanes=20, seed=1234)
 
     low, _ = after.wilson_interval()
     _, high = before.wilson_interval()
@@ -77,7 +78,7 @@ BUDGET_S = 150.0  # wall-clock seconds of training for each mode
 def test_async_learns_no_worse_than_sync_in_the_same_wall_clock_time(tmp_path):
     """Both with one worker on the 2 cores; sync takes turns collecting and learning, async does
     both at once (V-trace over the lag). Same seeds, hyper-parameters and evaluation matches."""
-    opponent = OpponentEntry(kind="random")
+    opponent = "random"
     results = {}
     for mode in ("sync", "async"):
         config = _config("collector.workers=1", "collector.total_frames=100000000", f"algo.mode={mode}")
@@ -88,7 +89,7 @@ def test_async_learns_no_worse_than_sync_in_the_same_wall_clock_time(tmp_path):
             counters = train(config, tmp_path / mode, stop=stop)
         finally:
             timer.cancel()
-        results[mode] = (counters.frames, evaluate(_trained(config, tmp_path / mode), config.env, opponent, MATCHES,
+        results[mode] = (counters.frames, evaluate_policy(_trained(config, tmp_path / mode), config.env, opponent, MATCHES,
                                                    lanes=20, seed=1234))
     (sync_frames, sync), (async_frames, asynchronous) = results["sync"], results["async"]
     assert async_frames > sync_frames, results  # the point of the mode: more frames in the same time
@@ -118,6 +119,6 @@ def test_five_minutes_of_quickstart_beat_bt_static_at_80_percent(tmp_path):
                    stdout=subprocess.DEVNULL)
     config = run_config(tmp_path)
     torch.set_num_threads(1)
-    result = evaluate(_trained(config, tmp_path), make_config(config.env), OpponentEntry(kind="bt", name="bt_static"),
+    result = evaluate_policy(_trained(config, tmp_path), make_config(config.env), "bt_static",
                       96, lanes=16, seed=10_000, opponent_nsrl=config.league.opponent_nsrl)
     assert result.win_rate >= 0.8, result

@@ -13,15 +13,15 @@ import time
 from pathlib import Path
 
 from envs.sim import REWARD_TERMS
-from league.train.metrics import ELO_TAG, MatchRecord, Speed, TrainingLog
-from league.train.opponents import BT, MIRROR
+from league.train.metrics import ELO_TAG, TrainingMatch, Speed, TrainingLog
+from league.matchmaking import BT, MIRROR
 from league.train.ppo import UpdateStats
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _match(kind: int, outcome: int, episode_return: float) -> MatchRecord:
-    return MatchRecord(opponent_kind=kind, opponent_id=0, region=0, learner_slot=0, seed=0, steps=100, outcome=outcome,
+def _match(kind: int, outcome: int, episode_return: float) -> TrainingMatch:
+    return TrainingMatch(opponent_kind=kind, opponent_id=0, region=0, learner_slot=0, seed=0, steps=100, outcome=outcome,
                        episode_return=episode_return, reward_terms=(0.0,) * len(REWARD_TERMS), shots=0, hits=0, navmesh_steps=0)
 
 

@@ -36,7 +36,6 @@ import logging
 import math
 import multiprocessing
 import signal
-import sys
 import threading
 from pathlib import Path
 
@@ -48,19 +47,18 @@ from envs import ArenaConfig
 from envs.parallel_env import build_map
 from envs.sim import PART_TORSO, PARTS, ST_STAND
 from league.experiments.scenarios import (
-    Episode, coverage_arena, coverage_episodes, range_arena, range_episodes, record, with_rules,
+    coverage_arena, coverage_episodes, range_arena, range_distance, range_episodes, record, with_rules,
 )
 from league.figures import (
     COVERAGE_CELL, coverage_counts, impact_offsets, plot_bullets, plot_coverage, plot_winrate, walkable_cells,
     wilson_interval,
 )
 from league.matchmaking import NUM_REGIONS
-from league.players import BTPlayer
+from league.match import MatchSpec
+from league.players import BTPlayer, FrozenPolicy, PolicyPlayer
 from league.run import train_run
 from league.train.checkpoints import list_checkpoints, load_latest
 from league.train.config import ConfigError, TrainConfig
-from league.train.loop import Counters
-from league.train.opponents import FrozenPolicy, PolicyPlayer
 from models.policy import build_policy
 from models.snapshots import save_policy_weights
 
@@ -79,9 +77,8 @@ def run(config: TrainConfig, run_dir: Path, stop: threading.Event | None = None)
     try:
         opponent = _opponent_level(config)
         range_episodes(config.env, config.paper.range_distances, 1, 0)  # the distances fit the map
-    except (ConfigError, ValueError) as err:
-        log.error("config error: %s", err)
-        sys.exit(2)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     for arm in ARMS:
         arm_dir, arm_config = run_dir / arm, arm_config_of(config, arm)
         arm_dir.mkdir(exist_ok=True)
@@ -203,9 +200,9 @@ def _bt(level: str, arena: ArenaConfig):
     return lambda: BTPlayer(level, arena.decision_hz)
 
 
-def eval_episodes(matches: int) -> list[Episode]:
+def eval_episodes(matches: int) -> list[MatchSpec]:
     """Evaluation matches: the regions in turn, each from both spawn slots in turn."""
-    return [Episode(seed=EVAL_SEED + i, region=i % NUM_REGIONS, learner_slot=(i // NUM_REGIONS) % 2)
+    return [MatchSpec(seed=EVAL_SEED + i, region=i % NUM_REGIONS, side_a=(i // NUM_REGIONS) % 2)
             for i in range(matches)]
 
 
@@ -279,7 +276,8 @@ def measure(config: TrainConfig, arm_dir: Path, opponent: str, stop: threading.E
 
         def winrate(weights=weights):
             rec = record(_policy(config, weights), _bt(opponent, arena), arena, eval_episodes(p.eval_matches),
-                         p.eval_lanes, replays=out_dir / f"replays-{frames:012d}" if p.replays else None)
+                         p.eval_lanes, replays=out_dir / f"replays-{frames:012d}" if p.replays else None,
+                         opponent_nsrl=config.league.opponent_nsrl)
             r = rec.results
             return {"wins": r.wins, "draws": r.draws, "losses": r.losses, "matches": r.matches,
                     "mean_length": r.mean_length}
@@ -301,7 +299,8 @@ def measure(config: TrainConfig, arm_dir: Path, opponent: str, stop: threading.E
 def _coverage(config: TrainConfig, weights: Path, opponent: str) -> dict:
     arena = coverage_arena(config.env, config.paper.coverage_max_steps)
     rec = record(_policy(config, weights), _bt(opponent, arena), arena,
-                 coverage_episodes(config.paper.coverage_matches, COVERAGE_SEED), config.paper.eval_lanes)
+                 coverage_episodes(config.paper.coverage_matches, COVERAGE_SEED), config.paper.eval_lanes,
+                 opponent_nsrl=config.league.opponent_nsrl)
     w, h = arena.map_size
     counts = coverage_counts(np.concatenate(rec.positions), w, h)
     r = rec.results
@@ -314,7 +313,8 @@ def _range(config: TrainConfig, weights: Path) -> dict:
     p = config.paper
     arena = range_arena(config.env, p.range_steps)
     episodes = range_episodes(arena, p.range_distances, p.range_episodes, RANGE_SEED)
-    rec = record(_policy(config, weights), _bt(TARGET, arena), arena, episodes, p.eval_lanes)
+    rec = record(_policy(config, weights), _bt(TARGET, arena), arena, episodes, p.eval_lanes,
+                 opponent_nsrl=config.league.opponent_nsrl)
     rounds = []
     for episode, shots in zip(episodes, rec.shots):
         if not len(shots):
@@ -322,7 +322,7 @@ def _range(config: TrainConfig, weights: Path) -> dict:
         offsets = impact_offsets(shots[:, 0:3], shots[:, 3:6], shots[:, 7:10])
         span = np.linalg.norm(shots[:, 7:10] - shots[:, 0:3], axis=1)
         for (right, up), part, d in zip(offsets, shots[:, 6], span):
-            rounds.append([episode.distance, float(right), float(up), bool(part >= 0), float(d)])
+            rounds.append([range_distance(episode), float(right), float(up), bool(part >= 0), float(d)])
     return {"rounds": rounds, "episodes": len(episodes), "steps": p.range_steps}
 
 
@@ -341,7 +341,9 @@ def write_results(config: TrainConfig, run_dir: Path, opponent: str, results: di
     the figures and win rates in its tensorboard."""
     labels = {arm: ARMS[arm][1] for arm in results}
     curves = {labels[a]: [(c["frames"], c["wins"], c["matches"]) for c in r["curve"]] for a, r in results.items()}
-    frames = config.collector.total_frames
+    trained = {arm: load_latest(run_dir / arm / "checkpoints")[0]["counters"] for arm in results}
+    budget = (f"{config.time_limit_minutes:g} minutes of training per arm" if config.time_limit_minutes
+              else f"{config.collector.total_frames:,} frames per arm")
     plot_winrate(curves, run_dir / "winrate.png", opponent,
                  title=f"Win rate vs {opponent} over training: evaluation matches "
                        f"({config.paper.eval_matches} per point, 95% Wilson intervals)")
@@ -366,7 +368,7 @@ def write_results(config: TrainConfig, run_dir: Path, opponent: str, results: di
                                 f"{config.paper.range_episodes} x {config.paper.range_steps} steps per distance "
                                 f"(dashed: the shooting rule's region)")
 
-    summary = {"experiment": config.experiment, "opponent": opponent, "total_frames": frames, "seed": config.seed,
+    summary = {"experiment": config.experiment, "opponent": opponent, "budget": budget, "seed": config.seed,
                "paper": OmegaConf.to_container(OmegaConf.structured(config.paper)), "arms": {}}
     for arm, r in results.items():
         label = labels[arm]
@@ -376,7 +378,8 @@ def write_results(config: TrainConfig, run_dir: Path, opponent: str, results: di
         cov.update(visited_fraction=fractions[label], cells_visited=int((counts[label] > 0).sum()),
                    walkable_cells=int(walkable.sum()), cell_m=COVERAGE_CELL)
         summary["arms"][arm] = {"label": label, "rules": ARMS[arm][0], "final_snapshot": r["final_snapshot"],
-                                "winrate": curve, "coverage": cov,
+                                "frames": int(trained[arm]["frames"]),
+                                "minutes": round(trained[arm]["seconds"] / 60, 1), "winrate": curve, "coverage": cov,
                                 "range": {f"{d:g}": spread[label][d] for d in config.paper.range_distances}}
     (run_dir / "results.json").write_text(_json(summary))
     (run_dir / "results.md").write_text(results_markdown(summary))
@@ -390,7 +393,8 @@ def results_markdown(summary: dict) -> str:
     """The numbers of results.json as markdown tables."""
     arms = summary["arms"]
     lines = [f"# NSRL vs pure RL against {summary['opponent']}", "",
-             f"{summary['total_frames']:,} frames per arm, seed {summary['seed']}.", "",
+             f"{summary['budget'][0].upper()}{summary['budget'][1:]}, seed {summary['seed']}; win rates from "
+             f"evaluation matches with 95% Wilson intervals.", "",
              "| | " + " | ".join(a["label"] for a in arms.values()) + " |",
              "| --- |" + " --- |" * len(arms)]
 
@@ -401,6 +405,7 @@ def results_markdown(summary: dict) -> str:
         lo, hi = c["win_rate_interval"]
         return f"{100 * c['win_rate']:.0f}% ({100 * lo:.0f}-{100 * hi:.0f}%, {c['matches']} matches)"
 
+    row("trained", [f"{a['frames']:,} frames in {a['minutes']:g} min" for a in arms.values()])
     row("win rate, untrained", [rate(a["winrate"][0]) for a in arms.values()])
     row("win rate, trained", [rate(a["winrate"][-1]) for a in arms.values()])
     row("draws / losses, trained", [f"{a['winrate'][-1]['draws']} / {a['winrate'][-1]['losses']}"
@@ -425,7 +430,7 @@ def _to_tensorboard(run_dir: Path, summary: dict) -> None:
 
     from league.figures import figures_to_tensorboard
 
-    step = summary["total_frames"]
+    step = max(a["frames"] for a in summary["arms"].values())
     figures_to_tensorboard(run_dir / "tensorboard", {f"nsrl_vs_rl/{name}": run_dir / f"{name}.png"
                                                      for name in ("winrate", "coverage", "bullets")}, step)
     with SummaryWriter(str(run_dir / "tensorboard")) as writer:

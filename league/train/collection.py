@@ -14,7 +14,6 @@ import functools
 import multiprocessing
 import os
 
-import torch
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, TransformedEnv

@@ -253,7 +253,7 @@ def to_train_config(cfg: DictConfig | dict, checked: bool = True) -> TrainConfig
 
 def _check_stage(stage: CurriculumStage, key: str) -> None:
     """One curriculum stage: its opponent, conditions and knob overrides."""
-    from league.train.opponents import RANDOM_OPPONENT, STAGE_KNOBS  # torch: see check()
+    from league.matchmaking import RANDOM_OPPONENT, STAGE_KNOBS  # torch: see check()
 
     def finite(v) -> bool:
         return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -287,7 +287,8 @@ def check(config: TrainConfig) -> None:
     """Ranges and names the types cannot express."""
     # Imported here, not at the top: the opponents module brings torch, and the schema alone (the training
     # program's check of its command line, its --help) should not wait for it.
-    from league.train.opponents import OPPONENT_KINDS, SOURCES
+    from league.matchmaking import OPPONENT_KINDS
+    from league.train.opponents import SOURCES
 
     a, c, g, lg = config.algo, config.collector, config.league, config.logger
     for key in ("gamma", "gae_lambda"):

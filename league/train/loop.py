@@ -31,7 +31,7 @@ import torch
 from league.train.checkpoints import list_checkpoints, load_latest, save_checkpoint
 from league.train.collection import acting_policy, batches, make_collector
 from league.train.config import TrainConfig
-from league.train.metrics import MatchRecord, Speed, TrainingLog, finished_matches
+from league.train.metrics import TrainingMatch, Speed, TrainingLog, finished_matches
 from league.train.ppo import PPOLearner, learner_sequences
 from models.policy import build_policy
 
@@ -132,7 +132,7 @@ def _shutdown(collector) -> None:
 
 
 def train(config: TrainConfig, run_dir: Path, resume: bool = False,
-          on_matches: Callable[[list[MatchRecord]], dict[str, float] | None] | None = None,
+          on_matches: Callable[[list[TrainingMatch]], dict[str, float] | None] | None = None,
           stop: threading.Event | None = None,
           on_update: Callable[[torch.nn.Module, Counters], None] | None = None) -> Counters:
     """Train until ``collector.total_frames``; with ``resume``, continue from the run's newest checkpoint.

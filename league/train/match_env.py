@@ -1,18 +1,19 @@
 """Training matches as one batched TorchRL env, seen from the learner's seat.
 
-``MatchEnv`` runs ``lanes`` arena matches side by side (batch size
-``[lanes]``), each an ``envs.parallel_env`` of its own, and groups the two
-combatants of a match as ``"player"`` with two **seats**:
+``MatchEnv`` is the TorchRL face of the match runner (``league.match.MatchLanes``):
+``lanes`` matches side by side (batch size ``[lanes]``), the two players of a
+match grouped as ``"player"`` with two **seats**, the runner's players A and B:
 
-* seat 0 is always the learner. It takes spawn slot ``player_0`` and
+* seat 0 is always the learner (player A). It drives agent ``player_0`` and
   ``player_1`` in turn, match after match (and lane against lane), so the
   policy never learns one side of the spawn only;
-* seat 1 is the opponent of the match, chosen by the env's
+* seat 1 is the opponent of the match (player B), chosen by the env's
   :class:`~league.train.opponents.OpponentSource` when the match starts. A
-  :class:`~league.train.opponents.Player` opponent acts inside this env from
-  its own observation (the action the policy wrote for seat 1 is ignored); in
-  mirror self-play the policy's seat-1 action is played and both seats are
-  the learner.
+  ``league.players.Player`` opponent acts inside the runner from its own
+  observation (the action the policy wrote for seat 1 is ignored); in mirror
+  self-play the policy's seat-1 action is played and both seats are the
+  learner. Which agents get the NSRL rules is the runner's
+  ``league.match.nsrl_agents``, as in every other match.
 
 ``("player", "learner")`` marks the seats whose transitions train the
 learner. The policy reads the same keys as over ``PettingZooWrapper``
@@ -24,15 +25,16 @@ of the game (a timeout is a draw with its own reward, and the time left is
 observed), so both set ``terminated``; nothing is ``truncated``.
 
 Per match the env also reports, for logging and the league: the opponent's
-kind and id, the spawn region, the learner's slot, the reset seed, the match length and, at
-the match's last step, the learner's ``outcome`` (1 won, 0 draw, -1 lost);
+kind and id, the spawn region, the learner's agent index (``learner_slot``), the reset seed, the
+match length and, at the match's last step, the learner's ``outcome`` (``league.match``: 1 won, 0 draw,
+-1 lost);
 per seat, the running totals of return, each reward term, rounds fired, hits
 and navmesh path choices.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,10 +43,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Categorical, Composite, MultiCategorical, Unbounded
 from torchrl.envs import EnvBase
 
-from envs import AGENTS, ArenaConfig, parallel_env
+from envs import ArenaConfig
 from envs import spaces as sp
 from envs.sim import REWARD_TERMS
-from league.train.opponents import MIRROR, Matchup, OpponentSource, act_all
+from league.match import MatchLanes, MatchSpec
+from league.matchmaking import LEARNER_NAME, MIRROR
+from league.train.opponents import Matchup, OpponentSource
 
 SEATS = 2  # seat 0: the learner; seat 1: its opponent
 LEARNER, OPPONENT = 0, 1
@@ -67,21 +71,12 @@ _DTYPES = {"depth": torch.float16}
 
 @dataclass
 class _Lane:
-    """One match slot of the env."""
+    """What the env keeps of one lane's match beside the runner's (``league.match.MatchLanes``)."""
 
-    arena: object  # envs.ArenaParallelEnv
     matchup: Matchup | None = None
-    slot: int = 0  # the learner's agent index in this match
     matches: int = 0  # matches started in this lane
-    observations: dict = field(default_factory=dict)  # agent name -> last observation dict
-    region: int = 0
-    seed: int = 0  # the arena's reset seed of this match
     steps: int = 0
-    outcome: int = 0
-    recorder: object = None  # league.replay.ReplayRecorder of this match, when the env keeps replays
-
-    def agent(self, seat: int) -> str:
-        return AGENTS[self.slot if seat == LEARNER else 1 - self.slot]
+    outcome: int = 0  # the learner's, once over: WIN, DRAW or LOSS (league.match)
 
 
 class MatchEnv(EnvBase):
@@ -91,11 +86,11 @@ class MatchEnv(EnvBase):
                  opponent_nsrl: bool = True, replays: str | Path | None = None):
         super().__init__(batch_size=torch.Size([lanes]), device="cpu")
         self.opponents = opponents
-        self.opponent_nsrl = opponent_nsrl  # false: the NSRL rules apply to the learner's seat only
-        # a directory to save every finished match's replay in (evaluation rounds; never training)
-        self.replays = None if replays is None else Path(replays)
-        self.saved = 0  # replays saved
-        self.lanes = [_Lane(parallel_env(config=arena)) for _ in range(lanes)]
+        # the matches themselves: the learner is player A (seat 0, acted from outside), its opponent player B;
+        # replays: a directory to save every finished match's replay in (evaluation rounds; never training)
+        self.pool = MatchLanes(arena, lanes, opponent_nsrl=opponent_nsrl, replays=replays)
+        self.started = 0  # matches started, over every lane (a replay's index)
+        self.lanes = [_Lane() for _ in range(lanes)]
         self.rng = np.random.default_rng(seed)
         # Running totals of each lane's match: SEAT_TOTALS name -> [lanes, SEATS, width].
         self.totals = {name: np.zeros((lanes, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
@@ -124,25 +119,14 @@ class MatchEnv(EnvBase):
 
     def _start_match(self, index: int) -> None:
         lane = self.lanes[index]
-        lane.matchup = self.opponents(index, self.rng)
-        lane.slot = (index + lane.matches) % 2
+        lane.matchup = matchup = self.opponents(index, self.rng)
+        side = (index + lane.matches) % 2  # the learner's agent: player_0 and player_1 in turn
         lane.matches += 1
-        lane.seed = int(self.rng.integers(2 ** 31 - 1))
-        if lane.matchup.player is not None:
-            lane.matchup.player.reset(lane.seed + 1)
-        options = dict(lane.matchup.options)  # a curriculum stage's conditions (spawn distance, pings, ...)
-        if lane.matchup.region is not None:
-            options["region"] = lane.matchup.region
-        if not self.opponent_nsrl and lane.matchup.kind != MIRROR:
-            options["nsrl_agents"] = [lane.agent(LEARNER)]
-        lane.observations, infos = lane.arena.reset(seed=lane.seed, options=options)
-        lane.region = int(infos[AGENTS[0]]["region"])
-        if self.replays is not None:
-            from league.replay import ReplayRecorder
-
-            opponent = "learner" if lane.matchup.player is None else getattr(lane.matchup.player, "name", "opponent")
-            names = ("learner", opponent) if lane.slot == 0 else (opponent, "learner")  # by agent
-            lane.recorder = ReplayRecorder(lane.arena, lane.seed, options, names, lane.matches - 1)
+        spec = MatchSpec(seed=int(self.rng.integers(2 ** 31 - 1)), region=matchup.region, side_a=side,
+                         options=dict(matchup.options))  # a curriculum stage's conditions (spawn distance, pings...)
+        opponent = LEARNER_NAME if matchup.player is None else getattr(matchup.player, "name", "opponent")
+        self.pool.start(index, spec, (None, matchup.player), (LEARNER_NAME, opponent), self.started)
+        self.started += 1
         for totals in self.totals.values():
             totals[index] = 0.0
         lane.steps = 0
@@ -156,44 +140,28 @@ class MatchEnv(EnvBase):
         return self._output(done=np.zeros(len(self.lanes), bool), rewards=None)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        actions = tensordict.get(("player", "action")).numpy()
-        lanes = self.lanes
+        played = tensordict.get(("player", "action")).numpy().copy()
+        lanes, pool = self.lanes, self.pool
         scripted = [i for i, lane in enumerate(lanes) if lane.matchup.player is not None]
-        opponent_actions = act_all([lanes[i].matchup.player for i in scripted],
-                                   [lanes[i].observations[lanes[i].agent(OPPONENT)] for i in scripted])
-        played = actions.copy()
-        for i, action in zip(scripted, opponent_actions):
-            played[i, OPPONENT] = action
+        if scripted:  # the opponents the env holds act from their own observations (in one batch)
+            played[scripted, OPPONENT] = pool.act(scripted)[scripted, OPPONENT]
         n = len(lanes)
         rewards = np.zeros((n, SEATS, 1), np.float32)
         step_totals = {name: np.zeros((n, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
         done = np.zeros(n, bool)
         for i, lane in enumerate(lanes):
-            names = (lane.agent(LEARNER), lane.agent(OPPONENT))
-            obs, reward, terminated, truncated, infos = lane.arena.step(
-                {names[LEARNER]: played[i, LEARNER], names[OPPONENT]: played[i, OPPONENT]})
-            lane.observations = obs
+            reward, infos = pool.step(i, played[i])
             lane.steps += 1
-            for seat, name in enumerate(names):
-                info = infos[name]
-                rewards[i, seat, 0] = reward[name]
+            for seat, agent in enumerate(pool.playing[i].agents):
+                info = infos[agent]
+                rewards[i, seat, 0] = reward[agent]
                 step_totals["episode_terms"][i, seat] = info["reward_terms"]
                 step_totals["episode_shots"][i, seat, 0] = info["num_shots"]
                 step_totals["episode_hits"][i, seat, 0] = info["hits"].sum()
-            if lane.recorder is not None:
-                by_agent = (None, lane.matchup.player) if lane.slot == 0 else (lane.matchup.player, None)
-                seat_of = (LEARNER, OPPONENT) if lane.slot == 0 else (OPPONENT, LEARNER)
-                lane.recorder.record(np.stack([played[i, seat] for seat in seat_of]), by_agent)
-            if terminated[names[0]] or truncated[names[0]]:
+            outcome = pool.outcome(i)
+            if outcome is not None:
                 done[i] = True
-                winner = infos[names[0]]["winner"]
-                lane.outcome = 0 if winner < 0 else (1 if winner == lane.slot else -1)
-                if lane.recorder is not None:
-                    self.replays.mkdir(parents=True, exist_ok=True)
-                    lane.recorder.finish(None if winner < 0 else int(winner)).save(
-                        self.replays / f"match_{self.saved:04d}_seed_{lane.seed}.npz")
-                    self.saved += 1
-                    lane.recorder = None
+                lane.outcome = outcome.outcome
         step_totals["episode_return"] = rewards
         step_totals["episode_navmesh"] = _IS_NAVMESH[played[..., sp.H_PATH_TYPE]][..., None]
         for name, value in step_totals.items():
@@ -204,17 +172,17 @@ class MatchEnv(EnvBase):
 
     def _output(self, done: np.ndarray, rewards: np.ndarray | None) -> TensorDict:
         n = len(self.lanes)
-        seen = [lane.observations[lane.agent(seat)] for lane in self.lanes for seat in range(SEATS)]
+        seen = [self.pool.observation(i, seat) for i in range(n) for seat in range(SEATS)]
         parts = {p: np.stack([o[p] for o in seen]).reshape(n, SEATS, *_SHAPES[p]) for p in _PARTS}
         parts["depth"] = parts["depth"].astype(np.float16)
         masks = np.stack([o["head_masks"] for o in seen]).reshape(n, SEATS, sp.MASK_SIZE)
         learner = np.ones((n, SEATS, 1), bool)
         facts = np.empty((len(MATCH_FACTS), n, 1), np.int64)
         for i, lane in enumerate(self.lanes):
-            m = lane.matchup
+            m, playing = lane.matchup, self.pool.playing[i]
             learner[i, OPPONENT] = m.kind == MIRROR
-            facts[:, i, 0] = (m.kind, m.opponent_id, lane.region, lane.slot, lane.seed, lane.steps,
-                              lane.outcome)
+            facts[:, i, 0] = (m.kind, m.opponent_id, playing.region, playing.spec.side_a, playing.spec.seed,
+                              lane.steps, lane.outcome)
         seat = {("observation", p): torch.from_numpy(a) for p, a in parts.items()}
         seat[("observation", "head_masks")] = torch.from_numpy(masks)
         seat["learner"] = torch.from_numpy(learner)

@@ -1,7 +1,7 @@
 """What a run reports: finished matches, tensorboard scalars, the console.
 
 :func:`finished_matches` reads the matches that ended in a collected batch
-(one :class:`MatchRecord` each, from the learner's seat). :class:`TrainingLog`
+(one :class:`TrainingMatch` each, from the learner's seat). :class:`TrainingLog`
 writes every update's scalars to tensorboard at ``step = frames`` and keeps
 the console informed: a live bar on a terminal, and a summary line every
 ``logger.console_every`` updates (the rolling return, the win rate by
@@ -25,7 +25,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 from envs.sim import REWARD_TERMS
 from league.train.match_env import LEARNER
-from league.train.opponents import OPPONENT_KINDS
+from league.matchmaking import OPPONENT_KINDS
 from league.train.ppo import UpdateStats
 
 log = logging.getLogger(__name__)
@@ -34,7 +34,7 @@ ELO_TAG = "league/elo_learner"  # the league's scalar (league.manager) that the 
 
 
 @dataclass(frozen=True)
-class MatchRecord:
+class TrainingMatch:
     """One finished training match, from the learner's seat (seat 0)."""
 
     opponent_kind: int  # index into OPPONENT_KINDS
@@ -43,7 +43,7 @@ class MatchRecord:
     learner_slot: int  # 0: the learner was player_0, 1: player_1
     seed: int  # the arena's reset seed
     steps: int
-    outcome: int  # 1 won, 0 draw, -1 lost
+    outcome: int  # the learner's: league.match.WIN (1), DRAW (0) or LOSS (-1)
     episode_return: float
     reward_terms: tuple[float, ...]  # REWARD_TERMS order, summed over the match
     shots: int
@@ -51,8 +51,13 @@ class MatchRecord:
     navmesh_steps: int  # steps whose path_type asked for a navmesh path
     policy_version: int | None = None  # the learner's update count whose weights acted the match's last step
 
+    @property
+    def score(self) -> float:
+        """The learner's score as the league store takes it: 1 win, 0.5 draw, 0 loss."""
+        return (self.outcome + 1) / 2
 
-def finished_matches(data: TensorDictBase, version: int | None = None, version_offset: int = 0) -> list[MatchRecord]:
+
+def finished_matches(data: TensorDictBase, version: int | None = None, version_offset: int = 0) -> list[TrainingMatch]:
     """Every match that ended in this batch ``[lanes, time]``, with the policy version that played it:
     ``version_offset`` plus the collector's ``"policy_version"`` tag of its last frame (the updates its
     worker had received), or ``version`` where the batch has no tag (collection in the learner process)."""
@@ -71,7 +76,7 @@ def finished_matches(data: TensorDictBase, version: int | None = None, version_o
     terms = seat.get("episode_terms").tolist()
     columns = {name: seat.get(name).squeeze(-1).tolist()
                for name in ("episode_return", "episode_shots", "episode_hits", "episode_navmesh")}
-    return [MatchRecord(opponent_kind=facts["opponent_kind"][i], opponent_id=facts["opponent_id"][i],
+    return [TrainingMatch(opponent_kind=facts["opponent_kind"][i], opponent_id=facts["opponent_id"][i],
                         region=facts["region"][i], learner_slot=facts["learner_slot"][i], seed=facts["seed"][i],
                         steps=facts["match_steps"][i], outcome=facts["outcome"][i],
                         episode_return=columns["episode_return"][i], reward_terms=tuple(terms[i]),
@@ -154,7 +159,7 @@ class TrainingLog:
             self.writer.add_scalar(name, value, step)
 
     def update(self, frames: int, updates: int, stats: UpdateStats, speed: Speed,
-               matches: list[MatchRecord]) -> None:
+               matches: list[TrainingMatch]) -> None:
         """Everything about one update, at step ``frames`` (the frames collected so far)."""
         self.frames = frames
         for name in ("loss_objective", "loss_critic", "loss_entropy", "kl_approx", "clip_fraction",
@@ -173,7 +178,7 @@ class TrainingLog:
         self._matches(matches, frames)
         self._console(frames, updates, stats, speed)
 
-    def _matches(self, matches: list[MatchRecord], frames: int) -> None:
+    def _matches(self, matches: list[TrainingMatch], frames: int) -> None:
         for record in matches:
             self.recent[record.opponent_kind].append(record)
             self.returns.append(record.episode_return)

@@ -18,43 +18,32 @@ league store of the run directory).
 A player follows the protocol of ``league.players.Player``: ``reset(seed)``
 starts a match, ``act(observation)`` gives the nine heads (int64) for one
 agent's observation dict; random and behaviour-tree opponents are that
-module's players. Frozen policies (:class:`PolicyPlayer`) load a snapshot
-file and reload it when the file changes, so opponent weights are swapped
-between matches without restarting a worker; players that share one frozen
-network act in one batch through :func:`act_all`.
+module's players, frozen policies too (``league.players.PolicyPlayer``: a
+snapshot file, reloaded when the file changes, so opponent weights are swapped
+between matches without restarting a worker).
 """
 
 from __future__ import annotations
 
 import collections
-import dataclasses
 import logging
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
-import torch
-from tensordict import TensorDict
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from league.bt import BTLevel, load_level
-from league.matchmaking import (LATEST_SELF, NUM_REGIONS, LeagueView, OpponentMix, choose_matchup, decayed_tally,
+from league.bt import load_level
+from league.matchmaking import (BT, LATEST_SELF, LEARNER_NAME, MIRROR, NUM_REGIONS, OPPONENT_KINDS,
+                                RANDOM, RANDOM_OPPONENT, SNAPSHOT, STAGE_KEY, LeagueView, OpponentMix,
+                                choose_matchup, decayed_tally, stage_level, stage_options, stage_player,
                                 tally_win_rate)
 from league.store import LeagueStore, PlayerRecord, Published
-from league.players import BTPlayer, Player, RandomPlayer
+from league.players import BTPlayer, FrozenPolicy, Player, PolicyPlayer, RandomPlayer
 from models.config import ModelConfig
-from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
-from models.snapshots import SnapshotError, load_policy_weights, unreadable_reason
+from models.snapshots import SnapshotError, unreadable_reason
 
 log = logging.getLogger(__name__)
 FROZEN_CACHE = 8  # snapshot networks a worker keeps loaded (least recently drawn ones are dropped)
-
-# Every kind of opponent; a match's kind is logged as its index here.
-OPPONENT_KINDS = ("mirror", "random", "bt", "snapshot")
-MIRROR, RANDOM, BT, SNAPSHOT = range(len(OPPONENT_KINDS))
-
 
 @dataclass(frozen=True)
 class Matchup:
@@ -75,92 +64,6 @@ class OpponentSource(Protocol):
 
     def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
         ...
-
-
-class FrozenPolicy:
-    """The policy network with the weights of a snapshot file, acting without gradients.
-
-    ``refresh()`` reloads the file when it has changed since the last load:
-    a league that rewrites a snapshot in place (atomically) swaps the weights
-    every worker plays against at their next match.
-    """
-
-    def __init__(self, model: ModelConfig, path: str | os.PathLike, greedy: bool = False):
-        self.path = Path(path)
-        self.keys = PolicyKeys.for_group(None)
-        self.policy = build_policy(model, self.keys)
-        self.policy.networks.requires_grad_(False)
-        self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
-        self._stamp: tuple[int, int] | None = None
-        self.rng_state = torch.Generator().manual_seed(0).get_state()  # its own stream: the worker's is untouched
-        self.refresh()
-
-    def seed(self, seed: int) -> None:
-        """Restart the stream the policy samples its actions from."""
-        self.rng_state = torch.Generator().manual_seed(int(seed)).get_state()
-
-    def refresh(self) -> None:
-        stat = self.path.stat()
-        stamp = (stat.st_mtime_ns, stat.st_size)
-        if stamp != self._stamp:
-            load_policy_weights(self.policy.networks, self.path)
-            self._stamp = stamp
-
-    @torch.no_grad()
-    def act(self, observations: Sequence[dict], hidden: torch.Tensor, cell: torch.Tensor):
-        """Actions for a batch of observations with their LSTM states; returns (actions, hidden, cell)."""
-        keys = self.keys
-        n = len(observations)
-        td = TensorDict({keys.observation_part(p): torch.from_numpy(np.stack([o[p] for o in observations]))
-                         for p in (*ENCODED_PARTS, MASKS_PART)}, batch_size=[n])
-        td.set(keys.is_init, torch.zeros(n, 1, dtype=torch.bool))
-        td.set(keys.hidden, hidden)
-        td.set(keys.cell, cell)
-        with torch.random.fork_rng(devices=[]), set_exploration_type(self.exploration):
-            torch.set_rng_state(self.rng_state)
-            self.policy.actor(td)
-            self.rng_state = torch.get_rng_state()
-        return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
-
-
-class PolicyPlayer:
-    """A frozen policy as a player: its own LSTM state, zeroed at every match."""
-
-    def __init__(self, frozen: FrozenPolicy):
-        self.frozen = frozen
-        self.name = f"snapshot:{frozen.path.name}"
-        size = frozen.policy.config.lstm_size
-        self.hidden = torch.zeros(size)
-        self.cell = torch.zeros(size)
-
-    def reset(self, seed: int | None) -> None:
-        if seed is not None:
-            self.frozen.seed(seed)
-        self.hidden.zero_()
-        self.cell.zero_()
-
-    def act(self, observation: dict) -> np.ndarray:
-        return act_all([self], [observation])[0]
-
-
-def act_all(players: Sequence[Player], observations: Sequence[dict]) -> list[np.ndarray]:
-    """Each player's action for its observation; policy players of one network act in one batch."""
-    actions: list[np.ndarray | None] = [None] * len(players)
-    groups: dict[int, list[int]] = {}
-    for i, player in enumerate(players):
-        if isinstance(player, PolicyPlayer):
-            groups.setdefault(id(player.frozen), []).append(i)
-        else:
-            actions[i] = player.act(observations[i])
-    for members in groups.values():
-        frozen = players[members[0]].frozen
-        hidden = torch.stack([players[i].hidden for i in members])
-        cell = torch.stack([players[i].cell for i in members])
-        acts, hidden, cell = frozen.act([observations[i] for i in members], hidden, cell)
-        for j, i in enumerate(members):
-            players[i].hidden, players[i].cell = hidden[j], cell[j]
-            actions[i] = acts[j]
-    return actions
 
 
 class FixedMixture:
@@ -194,64 +97,6 @@ class FixedMixture:
         index = int(rng.choice(len(self.kinds), p=self.probabilities))
         region = None if self.regions is None else int(rng.choice(self.regions))
         return Matchup(kind=self.kinds[index], opponent_id=index, player=self._factories[index](), region=region)
-
-
-LEARNER_NAME = "learner"  # the learner's player name in the league store
-STAGE_KEY = "curriculum_stage"  # store state and published fact: the index of the curriculum's current stage
-RANDOM_OPPONENT = "random"  # a curriculum stage's opponent playing random legal actions (not a BT level)
-STAGE_KNOBS = ("reaction_s", "aim_error_deg")  # the BTLevel knobs a curriculum stage may override
-
-
-def stage_overrides(stage) -> dict[str, float]:
-    """The BT knobs a curriculum stage (``league.train.config.CurriculumStage``) sets, in STAGE_KNOBS order."""
-    return {k: float(getattr(stage, k)) for k in STAGE_KNOBS if getattr(stage, k) is not None}
-
-
-def stage_player(stage) -> tuple[str, str]:
-    """(name, kind) of a stage's opponent in the league store: the level itself (``bt_easy``, anchored
-    for the BT_ANCHORS levels), or an unanchored player of its own when the stage overrides knobs
-    (``bt_easy[reaction_s=2,aim_error_deg=4]``), so a weakened level never counts as the real one."""
-    if stage.opponent == RANDOM_OPPONENT:
-        return RANDOM_OPPONENT, "random"
-    knobs = ",".join(f"{k}={v:g}" for k, v in stage_overrides(stage).items())
-    return (f"{stage.opponent}[{knobs}]" if knobs else stage.opponent), "bt"
-
-
-def stage_level(stage) -> BTLevel | None:
-    """A stage's BT level with its knob overrides (validated; ValueError names the knob), None for random."""
-    if stage.opponent == RANDOM_OPPONENT:
-        return None
-    level = load_level(stage.opponent)
-    overrides = stage_overrides(stage)
-    if not overrides:
-        return level
-    return dataclasses.replace(level, name=stage_player(stage)[0], **overrides).validate()
-
-
-def stage_options(stage) -> dict:
-    """The arena's reset options of a stage's matches (``envs.parallel_env(...).reset(options=...)``):
-    ``intel_ping_s`` and ``penalty_scale``, and ``spawn_distance`` (min, max) unless the stage keeps the arena's."""
-    options = {"intel_ping_s": float(stage.intel_ping_s), "penalty_scale": float(stage.penalty_scale)}
-    if stage.spawn_distance is not None:
-        options["spawn_distance"] = tuple(float(d) for d in stage.spawn_distance)
-    return options
-
-
-class StageSource:
-    """Every match against one curriculum stage's opponent (its level with its overrides, or random) in the
-    stage's conditions, spawn regions drawn uniformly: the league's evaluation rounds
-    (``league.manager.evaluation_matches``)."""
-
-    def __init__(self, stage, decision_hz: float, opponent_id: int = 0):
-        self.level = stage_level(stage)
-        self.kind = RANDOM if self.level is None else BT
-        self.options = stage_options(stage)
-        self.opponent_id, self.decision_hz = opponent_id, decision_hz
-
-    def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
-        region = int(rng.choice(NUM_REGIONS))
-        player = RandomPlayer() if self.level is None else BTPlayer(self.level, self.decision_hz)
-        return Matchup(self.kind, self.opponent_id, player, region, dict(self.options))
 
 
 class LeagueSource:
@@ -405,8 +250,3 @@ def make_opponent_source(league, model: ModelConfig, decision_hz: float) -> Oppo
     if league.source == "league":
         return LeagueSource(league, model, decision_hz)
     return SOURCES[league.source](league.opponents, league.regions, model, decision_hz)
-
-
-def opponent_names(league) -> list[str]:
-    """A readable name per opponent id of a FixedMixture: ``mirror``, ``random``, ``bt:bt_easy``, ..."""
-    return [entry.kind if not entry.name else f"{entry.kind}:{Path(entry.name).stem}" for entry in league.opponents]
