@@ -1,6 +1,6 @@
 # @package _global_
 # Training bounded by the wall clock, not by frames: 30 minutes (nsrl_vs_rl: 30 per arm, an hour of
-# training in all, then about 20 minutes of measuring on 2 cores), measured with enough matches for
+# training in all, then about 5 minutes of measuring on 2 cores), measured with enough matches for
 # 95% intervals of about +-10 points.
 scale: hour
 time_limit_minutes: 30.0
