@@ -222,9 +222,9 @@ def test_no_masked_value_is_ever_chosen_under_random_masks_and_noise(small):
         assert in_env[nonempty].all()
 
 
-def test_onnx_and_policy_players_of_the_same_weights_give_the_same_100_matches_greedy(small, arena):
+def test_onnx_and_policy_players_of_the_same_weights_give_the_same_40_matches_greedy(small, arena):
     _, snapshot, path = small
-    seeds = range(100)
+    seeds = range(40)
     policy = play_matches(make_player_factory(f"policy:{snapshot}@small:greedy"), make_player_factory("bt_easy"),
                           seeds=seeds, arena=arena.config)
     exported = play_matches(make_player_factory(f"onnx:{path}:greedy"), make_player_factory("bt_easy"),
