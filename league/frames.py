@@ -166,6 +166,11 @@ class FrameRenderer:
         p = self.px_per_m
         box = ((cx - w_m / 2) * p + self.pad_x, (self.map_h - cy - h_m / 2) * p + self.pad_y,
                (cx + w_m / 2) * p + self.pad_x, (self.map_h - cy + h_m / 2) * p + self.pad_y)
+        # a view pinned to the picture's edge lands on it up to rounding (the replay's float32 positions),
+        # and Pillow refuses a box even a hair outside the picture
+        w_px, h_px = self.background.size
+        box = (min(max(box[0], 0.0), w_px), min(max(box[1], 0.0), h_px), min(max(box[2], 0.0), w_px),
+               min(max(box[3], 0.0), h_px))
         img = self.background.resize((self.width, self.height), Image.NEAREST, box=box)
         draw = ImageDraw.Draw(img, "RGBA")
         scale = self.width / w_m  # pixels per metre

@@ -410,8 +410,11 @@ class LeagueManager:
             return
         from league.watch import clip_to_tensorboard
 
-        clip_to_tensorboard(first, self.run_dir / "tensorboard", "eval/match", counters.frames)
         self._last_clip = counters.updates
+        try:
+            clip_to_tensorboard(first, self.run_dir / "tensorboard", "eval/match", counters.frames)
+        except Exception:  # a picture for tensorboard is not worth a run: say so, and train on
+            log.exception("could not draw the evaluation clip of %s; training goes on without it", first)
 
     def scalars(self) -> dict[str, float]:
         """Tensorboard: ``league/elo_online_learner`` (the learner's online rating; the report's is the batch

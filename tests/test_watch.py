@@ -67,6 +67,17 @@ def test_the_follow_camera_keeps_both_agents_in_the_frame_and_zooms_out_as_they_
     assert width[-1] > 2 * width[0] and (np.diff(width) >= -1e-9).all()
 
 
+def test_a_view_pinned_to_the_maps_edge_draws_though_float32_rounding_puts_it_a_hair_outside(fight, arena_map):
+    # a quickstart run died on this in its evaluation clip: the camera of a float32 replay, pinned to the map's
+    # north edge, asked Pillow for a box at y = -7.6e-6 ("box offset can't be negative")
+    _, replay = fight
+    renderer = FrameRenderer(replay, arena_map, size=(480, 270))
+    renderer.camera = np.tile(np.array([189.92592, 119.33663, 185.16718], np.float32), (replay.steps + 1, 1))
+    cx, cy, w_m, h_m = renderer._view(0)
+    assert (arena_map.height - cy - h_m / 2) * renderer.px_per_m + renderer.pad_y < 0  # the rounding, reproduced
+    assert renderer.frame(0).shape == (270, 480, 3)
+
+
 def test_a_frame_draws_each_agent_in_its_colour_where_the_replay_puts_it(fight, arena_map):
     _, replay = fight
     t = 40
