@@ -1,6 +1,6 @@
 """Full-observation agent-steps/s of the arena on one core, random legal actions.
 
-    python benchmarks/env_throughput.py [--steps N] [--map-size W H]
+    python benchmarks/env_throughput.py [--steps N] [--map-size W H] [--terrain generated|settled]
 
 Prints the figure for the simulation core alone (arrays in, arrays out) and
 for the PettingZoo ParallelEnv over it (dicts, copies, validation, infos),
@@ -55,13 +55,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=3000, help="env steps per measurement (2 agent-steps each)")
     parser.add_argument("--map-size", type=float, nargs=2, default=(1000.0, 400.0))
+    parser.add_argument("--terrain", default="generated", choices=("generated", "settled"))
     args = parser.parse_args()
-    env = parallel_env(map_size=tuple(args.map_size), max_steps=600)
+    env = parallel_env(map_size=tuple(args.map_size), max_steps=600, terrain=args.terrain)
     rng = np.random.default_rng(0)
     bench_core(env, 50, rng)  # compile and warm up
     core_rate = bench_core(env, args.steps, rng)
     env_rate = bench_parallel_env(env, args.steps, rng)
-    print(f"map {args.map_size[0]:g} x {args.map_size[1]:g} m, {args.steps} steps, one core")
+    print(f"map {args.map_size[0]:g} x {args.map_size[1]:g} m ({args.terrain}), {args.steps} steps, one core")
     print(f"core:         {core_rate:10,.0f} agent-steps/s  ({core_rate * RAYS_PER_AGENT_STEP / 1e6:.1f} M rays/s)")
     print(f"ParallelEnv:  {env_rate:10,.0f} agent-steps/s")
 

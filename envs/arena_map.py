@@ -56,7 +56,7 @@ __all__ = [
     "AGENT_RADIUS", "MAX_SLOPE_DEG", "FORMAT_VERSION", "DEFAULT_WIDTH", "DEFAULT_HEIGHT", "DEFAULT_CELL_SIZE",
     "REGION_COLS", "REGION_ROWS", "NUM_REGIONS", "KIND_BUILDING", "KIND_WALL", "KIND_LOW_WALL", "KIND_FENCE",
     "KIND_CRATE", "KIND_ROCK", "KIND_TREE", "DISC_KINDS", "BASE_COUNTS", "MAP_FIELDS", "OBSTACLE_COLUMNS",
-    "MapFileError", "ArenaMap", "generate_map", "load_map", "spawn_regions", "region_of",
+    "MapFileError", "ArenaMap", "check_generation_args", "generate_map", "load_map", "spawn_regions", "region_of",
 ]
 
 AGENT_RADIUS = 0.4
@@ -205,10 +205,22 @@ def _dilate(occupied: np.ndarray, cs: float, radius: float) -> np.ndarray:
 
 
 def _steep(ground: np.ndarray, cs: float) -> np.ndarray:
+    """Cells whose ground slopes more than MAX_SLOPE_DEG: per axis the steeper of the steps to the two
+    neighbours. (A centred difference would read the bottom of a V-shaped ravine, and a ridge's crest, as
+    level: its two sides cancel.)"""
     g = ground.astype(np.float64)
-    gy = np.gradient(g, cs, axis=0) if g.shape[0] > 1 else np.zeros_like(g)
-    gx = np.gradient(g, cs, axis=1) if g.shape[1] > 1 else np.zeros_like(g)
-    return np.hypot(gx, gy) > math.tan(math.radians(MAX_SLOPE_DEG))
+
+    def steepest_step(axis: int) -> np.ndarray:
+        if g.shape[axis] < 2:
+            return np.zeros_like(g)
+        d = np.abs(np.diff(g, axis=axis))
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (1, 0)
+        before = np.pad(d, pad)
+        pad[axis] = (0, 1)
+        return np.maximum(before, np.pad(d, pad))
+
+    return np.hypot(steepest_step(0), steepest_step(1)) > math.tan(math.radians(MAX_SLOPE_DEG)) * cs
 
 
 def _edge_margin(ny: int, nx: int, cs: float, width: float, height: float, radius: float) -> np.ndarray:
@@ -632,24 +644,48 @@ class _Placer:
         self.rows: list[tuple[float, ...]] = []
 
     def place(self, kind: int, cx: float, cy: float, hl: float, hw: float, yaw: float, h: float) -> bool:
+        """Add the obstacle when it keeps its clearance; whether it did."""
         if not (0.0 < cx < self.width and 0.0 < cy < self.height):
             return False
+        row = self._row(kind, cx, cy, hl, hw, yaw, h)
+        if not self._claim(kind, row[1], row[2], row[3] + _CLEARANCE, row[4] + _CLEARANCE, row[5], check=True):
+            return False
+        self.rows.append(row)
+        return True
+
+    def reserve(self, cx: float, cy: float, hl: float, hw: float, yaw: float) -> bool:
+        """Claim a rectangle and its clearance for obstacles placed inside it with ``add`` (a walled
+        compound); whether it was free."""
+        if not (0.0 < cx < self.width and 0.0 < cy < self.height):
+            return False
+        return self._claim(KIND_WALL, cx, cy, hl + _CLEARANCE, hw + _CLEARANCE, yaw, check=True)
+
+    def mark(self, cx: float, cy: float, hl: float, hw: float, yaw: float) -> None:
+        """Keep a rectangle clear of every later obstacle (a road, a street), whatever is there already."""
+        self._claim(KIND_WALL, cx, cy, hl, hw, yaw, check=False)
+
+    def add(self, kind: int, cx: float, cy: float, hl: float, hw: float, yaw: float, h: float) -> None:
+        """Add an obstacle without a check, inside a rectangle claimed by ``reserve`` or ``mark``."""
+        self.rows.append(self._row(kind, cx, cy, hl, hw, yaw, h))
+
+    @staticmethod
+    def _row(kind, cx, cy, hl, hw, yaw, h) -> tuple[float, ...]:
         if kind in DISC_KINDS:
             hw, yaw = hl, 0.0
         else:
             yaw = math.remainder(yaw, 2.0 * math.pi)
         # Round to the stored precision first so the rows are what the map sees.
-        row = tuple(float(np.float32(v)) for v in (kind, cx, cy, hl, hw, yaw, h))
-        got = _footprint_cells(kind, row[1], row[2], row[3] + _CLEARANCE, row[4] + _CLEARANCE, row[5],
-                               _RESERVE_CELL, self.nx, self.ny)
+        return tuple(float(np.float32(v)) for v in (kind, cx, cy, hl, hw, yaw, h))
+
+    def _claim(self, kind, cx, cy, hl, hw, yaw, check: bool) -> bool:
+        got = _footprint_cells(kind, cx, cy, hl, hw, yaw, _RESERVE_CELL, self.nx, self.ny)
         if got is None:
             return False
         y0, y1, x0, x1, mask = got
         window = self.reserved[y0:y1, x0:x1]
-        if (window & mask).any():
+        if check and (window & mask).any():
             return False
         window |= mask
-        self.rows.append(row)
         return True
 
 
@@ -716,19 +752,9 @@ def _scatter(rng, placer: _Placer, kind: int, target: int, where, shape) -> int:
     return placed
 
 
-def generate_map(width: float = DEFAULT_WIDTH, height: float = DEFAULT_HEIGHT, seed: int = 0,
-                 obstacle_density: float = 1.0, cell_size: float = DEFAULT_CELL_SIZE) -> ArenaMap:
-    """A procedural map: hills, villages, broken lines of walls and fences, woods, scatter.
-
-    The same arguments give the same map bit for bit (one
-    ``np.random.default_rng(seed)`` drives everything). Obstacle counts are
-    ``BASE_COUNTS`` scaled by map area and ``obstacle_density`` (at least one
-    of each kind when the density is > 0, none at 0). Every obstacle keeps at
-    least 3 m of open ground to every other one and 3 m to the edge, so the
-    walkable space stays one connected piece; on a map too small or crowded
-    for that, fewer obstacles than asked are placed. Every spawn region gets a
-    village, so every region has cover.
-    """
+def check_generation_args(width, height, seed, obstacle_density, cell_size) -> tuple[float, float, float, int, float]:
+    """A generator's arguments checked: (width, height, cell_size, seed, density), or a ValueError naming
+    the bad one."""
     width = _check_size("width", width)
     height = _check_size("height", height)
     cell_size = _check_size("cell_size", cell_size)
@@ -743,8 +769,24 @@ def generate_map(width: float = DEFAULT_WIDTH, height: float = DEFAULT_HEIGHT, s
         raise ValueError(f"obstacle_density must be a finite number >= 0, got {obstacle_density!r}") from None
     if not math.isfinite(density) or density < 0.0:
         raise ValueError(f"obstacle_density must be a finite number >= 0, got {obstacle_density!r}")
+    return width, height, cell_size, int(seed), density
 
-    rng = np.random.default_rng(int(seed))
+
+def generate_map(width: float = DEFAULT_WIDTH, height: float = DEFAULT_HEIGHT, seed: int = 0,
+                 obstacle_density: float = 1.0, cell_size: float = DEFAULT_CELL_SIZE) -> ArenaMap:
+    """A procedural map: hills, villages, broken lines of walls and fences, woods, scatter.
+
+    The same arguments give the same map bit for bit (one
+    ``np.random.default_rng(seed)`` drives everything). Obstacle counts are
+    ``BASE_COUNTS`` scaled by map area and ``obstacle_density`` (at least one
+    of each kind when the density is > 0, none at 0). Every obstacle keeps at
+    least 3 m of open ground to every other one and 3 m to the edge, so the
+    walkable space stays one connected piece; on a map too small or crowded
+    for that, fewer obstacles than asked are placed. Every spawn region gets a
+    village, so every region has cover.
+    """
+    width, height, cell_size, seed, density = check_generation_args(width, height, seed, obstacle_density, cell_size)
+    rng = np.random.default_rng(seed)
     nx, ny = _grid_count(width, cell_size), _grid_count(height, cell_size)
     ground = _hills(rng, width, height, cell_size, nx, ny)
     counts = _counts(width, height, density)

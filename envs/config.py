@@ -14,6 +14,8 @@ from typing import Any, Optional
 
 
 MAX_OBSTACLE_DENSITY = 10.0
+TERRAINS = ("generated", "settled", "flat")
+MAX_MAP_KNOB = 4.0  # of settlements, woods and relief (envs.settled.MAX_KNOB)
 
 
 def bad_value(key: str, value: Any, expected: str) -> str:
@@ -123,7 +125,13 @@ class ArenaConfig:
     map_seed: int = 0  # the generated map; same seed, same map
     map_file: Optional[str] = None  # a saved map (docs/map_format.md); overrides map_size and map_seed
     obstacle_density: float = 1.0  # multiplier of the default obstacle counts per area
-    terrain: str = "generated"  # "generated": map_seed's hills and obstacles; "flat": an open level field (shooting range)
+    # "generated": map_seed's hills and obstacles; "settled": map_seed's settlements, compounds, roads, ridges and
+    # ravine (envs/settled.py); "flat": an open level field (shooting range)
+    terrain: str = "generated"
+    # terrain "settled" only: how much of each (0 leaves it out, 1 the default, up to 4)
+    settlements: float = 1.0
+    woods: float = 1.0
+    relief: float = 1.0
     max_steps: int = 3000  # decisions before a draw; 3000 at 10 Hz is 5 min, 24000 a 40-min match
     decision_hz: float = 10.0
     physics_substeps: int = 4  # kinematics, collision and fire are resolved at decision_hz * substeps
@@ -171,9 +179,13 @@ class ArenaConfig:
             need(getattr(self, key) > 0, key, "> 0 metres")
         need(self.render_mode in (None, "rgb_array"), "render_mode", "None or 'rgb_array'")
         need(self.spawn_area in ("region", "map"), "spawn_area", "'region' or 'map'")
-        need(self.terrain in ("generated", "flat"), "terrain", "'generated' or 'flat'")
+        need(self.terrain in TERRAINS, "terrain", " or ".join(repr(t) for t in TERRAINS))
         need(self.terrain == "generated" or self.map_file is None, "terrain",
              "'generated' with a map_file (a saved map has its own terrain)")
+        for key in ("settlements", "woods", "relief"):
+            need(0.0 <= getattr(self, key) <= MAX_MAP_KNOB, key, f"in [0, {MAX_MAP_KNOB:g}]")
+            need(getattr(self, key) == 1.0 or self.terrain == "settled", key,
+                 "1.0 unless terrain is 'settled' (the knob shapes the settled map only)")
         need(self.rifle.magazine >= 1, "rifle.magazine", ">= 1")
         need(0.0 <= self.rifle.reload_below_fraction <= 1.0, "rifle.reload_below_fraction", "in [0, 1]")
         need(self.intel_ping_s >= 0, "intel_ping_s", ">= 0 seconds (0: never)")

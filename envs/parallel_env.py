@@ -12,6 +12,7 @@ from pettingzoo import ParallelEnv
 
 from envs import spaces as sp
 from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
+from envs.settled import generate_settled_map
 from envs.config import ArenaConfig, make_config
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
@@ -34,8 +35,13 @@ INFO_KEYS = {
 
 
 @functools.lru_cache(maxsize=8)
-def _cached_map(width: float, height: float, seed: int, density: float) -> ArenaMap:
+def _cached_map(width: float, height: float, seed: int, density: float, terrain: str = "generated",
+                knobs: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> ArenaMap:
     # Generating the full map takes a moment; vectorised and test envs share it.
+    if terrain == "settled":
+        settlements, woods, relief = knobs
+        return generate_settled_map(width=width, height=height, seed=seed, obstacle_density=density,
+                                    settlements=settlements, woods=woods, relief=relief)
     return generate_map(width=width, height=height, seed=seed, obstacle_density=density)
 
 
@@ -52,7 +58,8 @@ def build_map(config: ArenaConfig) -> ArenaMap:
     w, h = config.map_size
     if config.terrain == "flat":
         return _flat_map(float(w), float(h))
-    return _cached_map(float(w), float(h), int(config.map_seed), float(config.obstacle_density))
+    return _cached_map(float(w), float(h), int(config.map_seed), float(config.obstacle_density), config.terrain,
+                       (float(config.settlements), float(config.woods), float(config.relief)))
 
 
 class ArenaParallelEnv(ParallelEnv):

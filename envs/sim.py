@@ -34,6 +34,7 @@ from envs.arena_map import ArenaMap, spawn_regions
 from envs.config import ArenaConfig
 from envs.layout import *  # noqa: F403 (re-exported: the state layout is every kernel's vocabulary)
 from envs.navmesh import MAX_PATH_CORNERS, Navmesh
+from envs.map_stats import reachable
 from envs.raycast import build_pyramid, line_of_sight  # noqa: F401 (line_of_sight re-exported)
 # the kernel modules' names that the core and the rest of the project use as sim.<name>
 from envs.body import (BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fits, body_parts, eye_position, ground_at,
@@ -93,12 +94,14 @@ _MAP_GRIDS: "weakref.WeakKeyDictionary[ArenaMap, tuple]" = weakref.WeakKeyDictio
 
 
 def _map_grids(arena_map: ArenaMap) -> tuple:
-    """(pyramid tops, pyramid levels, obstacle height 2 m, ground 2 m) of the map, cached per map object."""
+    """(pyramid tops, pyramid levels, obstacle height 2 m, ground 2 m, spawnable) of the map, cached per map
+    object. Spawnable cells are the walkable ones of the map's largest connected piece: a match never starts
+    in a pocket the other side cannot reach (a hilltop ringed by cliffs)."""
     grids = _MAP_GRIDS.get(arena_map)
     if grids is None:
         tops, levels = build_pyramid(arena_map.top)
         # (left writeable: numba compiles read-only arrays as another type; nothing writes them)
-        grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4))
+        grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4), ~reachable(arena_map))
         _MAP_GRIDS[arena_map] = grids
     return grids
 
@@ -111,7 +114,7 @@ class ArenaCore:
         self.map = arena_map
         cs = arena_map.cell_size
         self.cell_size = cs
-        self.tops, self.levels, self.obstacle_height_2m, self.ground_2m = _map_grids(arena_map)
+        self.tops, self.levels, self.obstacle_height_2m, self.ground_2m, self._no_spawn = _map_grids(arena_map)
         self.regions = spawn_regions(arena_map.width, arena_map.height)
         self.params = self._params(config, arena_map)
         self.base_reward_weights = np.array([getattr(config.rewards, n) for n in REWARD_TERMS], dtype=np.float64)
@@ -265,11 +268,11 @@ class ArenaCore:
         m, cs = self.map, self.cell_size
         for _ in range(4000):
             xa, ya = rng.uniform(x0r, x1r), rng.uniform(y0r, y1r)
-            if _blocked_at(m.blocked, cs, xa, ya):
+            if _blocked_at(self._no_spawn, cs, xa, ya):
                 continue
             d, ang = rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)
             xb, yb = xa + d * math.cos(ang), ya + d * math.sin(ang)
-            if not (x0r <= xb <= x1r and y0r <= yb <= y1r) or _blocked_at(m.blocked, cs, xb, yb):
+            if not (x0r <= xb <= x1r and y0r <= yb <= y1r) or _blocked_at(self._no_spawn, cs, xb, yb):
                 continue
             if not self._mutually_hidden(xa, ya, xb, yb):
                 continue

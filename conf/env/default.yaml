@@ -4,6 +4,10 @@ map_size: [1000.0, 400.0]
 map_seed: 0
 map_file: null            # a saved map (docs/map_format.md) instead of a generated one
 obstacle_density: 1.0
+terrain: generated        # generated | settled (settlements, compounds, roads, ridges, a ravine) | flat
+settlements: 1.0          # terrain settled only: how much of each, 0 (none) to 4
+woods: 1.0
+relief: 1.0
 max_steps: 3000           # 5 minutes at 10 Hz; 24000 is a 40-minute match
 decision_hz: 10.0
 physics_substeps: 4
