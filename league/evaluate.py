@@ -45,12 +45,9 @@ def evaluate_policy(policy, arena, opponent: str, matches: int, seed: int = 0, l
                     greedy: bool = False, opponent_nsrl: bool = True) -> MatchResults:
     """A policy in memory (``models.policy.Policy``, e.g. a checkpoint's networks) against the player
     ``opponent`` (a BT level's name, ``random``, ...): ``evaluate_player`` with its current weights frozen."""
-    import torch
-
     from league.players import FrozenPolicy, PolicyPlayer
 
-    with torch.random.fork_rng():  # building the frozen copy draws initial weights: the caller's stream is kept
-        frozen = FrozenPolicy(policy.config, None, greedy=greedy, weights=policy.networks.state_dict())
+    frozen = FrozenPolicy(policy.config, None, greedy=greedy, weights=policy.networks.state_dict())
     return evaluate_player(lambda: PolicyPlayer(frozen), make_player_factory(opponent), matches, seed,
                            opponent_nsrl=opponent_nsrl, lanes=lanes, arena=arena)
 

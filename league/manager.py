@@ -52,7 +52,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import torch
 from torch import nn
 
 from league.elo import ANCHOR, BT_ANCHORS
@@ -487,8 +486,7 @@ def evaluation_matches(policy, arena, stage, matches: int, lanes: int, seed: int
     rng = np.random.default_rng(seed)
     specs = [MatchSpec(seed=int(rng.integers(2 ** 31 - 1)), region=int(rng.integers(NUM_REGIONS)), side_a=i % 2,
                        options=dict(options)) for i in range(matches)]
-    with torch.random.fork_rng():  # building the frozen copy draws initial weights: the caller's stream is kept
-        frozen = FrozenPolicy(policy.config, None, weights=policy.networks.state_dict(), name=LEARNER_NAME)
+    frozen = FrozenPolicy(policy.config, None, weights=policy.networks.state_dict(), name=LEARNER_NAME)
     opponent = RandomPlayer if level is None else (lambda: BTPlayer(level, arena.decision_hz))
     results = play_matches(lambda: PolicyPlayer(frozen), opponent, specs=specs, arena=arena, lanes=lanes,
                            opponent_nsrl=opponent_nsrl, replays=replays)

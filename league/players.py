@@ -114,7 +114,8 @@ class FrozenPolicy:
         self.path = None if path is None else Path(path)
         self.name = name or (f"snapshot:{self.path.name}" if self.path is not None else "policy")
         self.keys = PolicyKeys.for_group(None)
-        self.policy = build_policy(model, self.keys)
+        with torch.random.fork_rng(devices=[]):  # building draws initial weights: the caller's stream is kept
+            self.policy = build_policy(model, self.keys)
         self.policy.networks.requires_grad_(False)
         self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
         self._stamp: tuple[int, int] | None = None
