@@ -15,7 +15,7 @@ from typing import Any, Optional
 
 MAX_OBSTACLE_DENSITY = 10.0
 TERRAINS = ("generated", "settled", "flat")
-MAX_MAP_KNOB = 4.0  # of settlements, woods and relief (envs.settled.MAX_KNOB)
+MAX_MAP_KNOB = 4.0  # of settlements, woods and relief (terrain settled)
 
 
 def bad_value(key: str, value: Any, expected: str) -> str:

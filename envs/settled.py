@@ -33,12 +33,12 @@ import numpy as np
 from numba import njit
 
 from envs import arena_map as am
+from envs.config import MAX_MAP_KNOB
 from envs.arena_map import (KIND_BUILDING, KIND_CRATE, KIND_FENCE, KIND_LOW_WALL, KIND_ROCK, KIND_TREE, KIND_WALL,
                             MAX_SLOPE_DEG, ArenaMap, _Placer, spawn_regions)
 
-# Named knobs and their accepted range (each multiplies its part of the map; 0 leaves it out).
+# Named knobs (each multiplies its part of the map; 0 leaves it out), in [0, MAX_MAP_KNOB].
 KNOBS = ("settlements", "woods", "relief")
-MAX_KNOB = 4.0
 
 # The ravine: depth and half-width of its V (40 degrees: too steep to climb), and its crossings.
 RAVINE_DEPTH_M = 6.0
@@ -88,8 +88,8 @@ def check_knobs(**knobs: float) -> dict[str, float]:
             v = float(value)
         except (TypeError, ValueError):
             v = math.nan
-        if isinstance(value, bool) or not (math.isfinite(v) and 0.0 <= v <= MAX_KNOB):
-            raise ValueError(f"map knob {name} must be a number in [0, {MAX_KNOB:g}], got {value!r}")
+        if isinstance(value, bool) or not (math.isfinite(v) and 0.0 <= v <= MAX_MAP_KNOB):
+            raise ValueError(f"map knob {name} must be a number in [0, {MAX_MAP_KNOB:g}], got {value!r}")
         out[name] = v
     return out
 
@@ -115,7 +115,7 @@ def plan_settled_map(width: float = am.DEFAULT_WIDTH, height: float = am.DEFAULT
     xs = (np.arange(nx) + 0.5) * cell_size
     ys = (np.arange(ny) + 0.5) * cell_size
     plan = SettledPlan()
-    # features shrink with the map: the ravine and the big ridges only fit the large maps
+    # the relief shrinks on maps smaller than 400 x 400 m, so that a small arena keeps walkable slopes
     scale = min(1.0, min(width / am.DEFAULT_WIDTH * 2.5, height / am.DEFAULT_HEIGHT))
 
     ravine_y = _plan_ravine(rng, plan, width, height, xs)
@@ -202,7 +202,15 @@ def _plan_settlements(rng, plan: SettledPlan, width: float, height: float, amoun
             break
         if best is None:
             best = (0.5 * (x0 + x1), y0 + 0.3 * rh if y0 < 0.5 * height else y1 - 0.3 * rh)
-        plan.settlements.append(Settlement(best[0], best[1], float(rng.uniform(0.0, math.pi)), radius))
+        s = Settlement(best[0], best[1], float(rng.uniform(0.0, math.pi)), radius)
+        c, si = math.cos(s.yaw), math.sin(s.yaw)
+        half = 0.9 * s.radius
+        s.streets.append(((s.x - c * half, s.y - si * half), (s.x + c * half, s.y + si * half)))
+        for off in (-0.35, 0.35):  # two cross streets
+            ox, oy = s.x + c * off * s.radius, s.y + si * off * s.radius
+            h2 = 0.55 * s.radius
+            s.streets.append(((ox + si * h2, oy - c * h2), (ox - si * h2, oy + c * h2)))
+        plan.settlements.append(s)
 
 
 # --------------------------------------------------------------------------
@@ -439,28 +447,27 @@ def _dijkstra(height, closed, cell, max_grade, sy, sx, gy, gx, came):
             return True
         for step in range(16):
             dy, dx = _MOVES[step, 0], _MOVES[step, 1]
-            if True:
-                yy, xx = y + dy, x + dx
-                if yy < 0 or xx < 0 or yy >= ny or xx >= nx or done[yy, xx] or closed[yy, xx]:
-                    continue
-                run = cell * math.sqrt(dx * dx + dy * dy)
-                grade = abs(height[yy, xx] - height[y, x]) / run
-                if grade > max_grade:
-                    continue
-                c = k + run * (1.0 + 30.0 * grade * grade)
-                if c < cost[yy, xx] and size < cap:
-                    cost[yy, xx] = c
-                    came[yy, xx] = y * nx + x
-                    j = size
-                    size += 1
-                    heap_k[j], heap_v[j] = c, yy * nx + xx
-                    while j > 0:  # sift up
-                        p = (j - 1) // 2
-                        if heap_k[p] <= heap_k[j]:
-                            break
-                        heap_k[p], heap_k[j] = heap_k[j], heap_k[p]
-                        heap_v[p], heap_v[j] = heap_v[j], heap_v[p]
-                        j = p
+            yy, xx = y + dy, x + dx
+            if yy < 0 or xx < 0 or yy >= ny or xx >= nx or done[yy, xx] or closed[yy, xx]:
+                continue
+            run = cell * math.sqrt(dx * dx + dy * dy)
+            grade = abs(height[yy, xx] - height[y, x]) / run
+            if grade > max_grade:
+                continue
+            c = k + run * (1.0 + 30.0 * grade * grade)
+            if c < cost[yy, xx] and size < cap:
+                cost[yy, xx] = c
+                came[yy, xx] = y * nx + x
+                j = size
+                size += 1
+                heap_k[j], heap_v[j] = c, yy * nx + xx
+                while j > 0:  # sift up
+                    p = (j - 1) // 2
+                    if heap_k[p] <= heap_k[j]:
+                        break
+                    heap_k[p], heap_k[j] = heap_k[j], heap_k[p]
+                    heap_v[p], heap_v[j] = heap_v[j], heap_v[p]
+                    j = p
     return False
 
 
@@ -503,14 +510,8 @@ def _mark_segment(placer: _Placer, a, b, half_width: float) -> None:
 
 
 def _keep_clear(placer: _Placer, plan: SettledPlan, ravine_y, xs) -> None:
+    """Streets, roads and the ravine (with its fords' slopes) reserved: no obstacle is placed on them."""
     for s in plan.settlements:
-        c, si = math.cos(s.yaw), math.sin(s.yaw)
-        half = 0.9 * s.radius
-        s.streets.append(((s.x - c * half, s.y - si * half), (s.x + c * half, s.y + si * half)))
-        for off in (-0.35, 0.35):  # two cross streets
-            ox, oy = s.x + c * off * s.radius, s.y + si * off * s.radius
-            h2 = 0.55 * s.radius
-            s.streets.append(((ox + si * h2, oy - c * h2), (ox - si * h2, oy + c * h2)))
         for a, b in s.streets:
             _mark_segment(placer, a, b, STREET_HALF_WIDTH_M)
     for line in plan.roads:  # inside a settlement its streets are the way through
