@@ -241,7 +241,10 @@ def plot_winrate(curves: Mapping[str, Sequence[tuple[int, float, int]]], path: P
                         label=f"{name} (last: {100 * rate[-1]:.0f}%, {points[-1][2]} games)")
         # the error bars of the curves side by side, not on top of each other
         dodge = (k - (len(curves) - 1) / 2) * 0.008 * span
-        ax.errorbar(frames + dodge, rate, yerr=[rate - lo_hi[:, 0], lo_hi[:, 1] - rate], fmt="none",
+        # (clipped: at 0 or all won the interval's end can round to a hair inside the rate, and
+        # matplotlib refuses a negative error bar)
+        yerr = np.clip([rate - lo_hi[:, 0], lo_hi[:, 1] - rate], 0.0, None)
+        ax.errorbar(frames + dodge, rate, yerr=yerr, fmt="none",
                     ecolor=line.get_color(), capsize=3, alpha=0.8)
         ax.fill_between(frames, lo_hi[:, 0], lo_hi[:, 1], alpha=0.12, color=line.get_color())
     ax.set_ylim(-0.02, 1.02)

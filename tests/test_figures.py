@@ -74,6 +74,9 @@ def test_figures_are_written(tmp_path):
     assert stats["a"][10.0]["mean_radius"] < stats["b"][10.0]["mean_radius"]
     assert stats["b"][40.0]["shots"] == 0
     plot_winrate({"NSRL": [(0, 3, 10), (100, 7, 10)], "RL": [(0, 3, 10), (100, 4, 10)]}, tmp_path / "w.png", "bt_easy")
+    # every match won (a learning run's curve against bt_static): the interval's top rounds to a hair under 1,
+    # which once stopped a 20-minute benchmark at its plot
+    plot_winrate({"vs bt_static": [(0, 0, 24), (100, 24, 24)]}, tmp_path / "all.png", "bt_static")
     for name in ("c.png", "b.png", "w.png"):
         assert (tmp_path / name).stat().st_size > 1000
     assert spread_statistics(np.zeros((0, 2)))["shots"] == 0
