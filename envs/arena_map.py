@@ -21,9 +21,15 @@ south edge.
   Rectangles have their length along the yaw direction; the disc kinds
   (rock, tree) use ``half_length`` as the radius. ``height`` is above the
   local ground, so an obstacle's top follows the terrain under it.
+* ``roofs`` (stored, format version 2): one row per roof, ``cx, cy,
+  half_length, half_width, yaw, bottom, top``, a slab over the rectangle from
+  ``bottom`` to ``top`` above the local ground (rooms, and the lintels of their
+  doors and windows).
 * ``top`` (derived): ground plus the height of the tallest obstacle that
   overlaps the cell, or the ground itself in the open. Line-of-sight and
   depth rays march over this.
+* ``ceiling`` (derived): ``(2, ny, nx)``, the underside and the top of the roof
+  over each cell (+inf and -inf where none); rays pass below or above it.
 * ``kind`` (derived): 0 in the open, else the kind of that tallest obstacle.
 * ``blocked`` (derived): where an agent's centre may not stand. Obstacles
   are rasterised conservatively (any overlap with the cell square counts) and
@@ -55,13 +61,13 @@ from envs.spaces import OBSTACLE_KINDS
 __all__ = [
     "AGENT_RADIUS", "MAX_SLOPE_DEG", "FORMAT_VERSION", "DEFAULT_WIDTH", "DEFAULT_HEIGHT", "DEFAULT_CELL_SIZE",
     "REGION_COLS", "REGION_ROWS", "NUM_REGIONS", "KIND_BUILDING", "KIND_WALL", "KIND_LOW_WALL", "KIND_FENCE",
-    "KIND_CRATE", "KIND_ROCK", "KIND_TREE", "DISC_KINDS", "BASE_COUNTS", "MAP_FIELDS", "OBSTACLE_COLUMNS",
+    "KIND_CRATE", "KIND_ROCK", "KIND_TREE", "DISC_KINDS", "BASE_COUNTS", "MAP_FIELDS", "MAP_FIELDS_V2", "OBSTACLE_COLUMNS", "ROOF_COLUMNS",
     "MapFileError", "ArenaMap", "check_generation_args", "generate_map", "load_map", "spawn_regions", "region_of",
 ]
 
 AGENT_RADIUS = 0.4
 MAX_SLOPE_DEG = 30.0
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # the newest this code reads and writes (1 is read too)
 
 DEFAULT_WIDTH = 1000.0
 DEFAULT_HEIGHT = 400.0
@@ -84,7 +90,11 @@ BASE_COUNTS = {
 _BASE_AREA = DEFAULT_WIDTH * DEFAULT_HEIGHT
 
 MAP_FIELDS = ("format_version", "width", "height", "cell_size", "ground", "obstacles")
+# Version 2 adds roofs: overhead slabs that rays, bullets and sight pass beneath (rooms, door and window
+# lintels). A map without roofs is saved as version 1, which every reader takes.
+MAP_FIELDS_V2 = MAP_FIELDS + ("roofs",)
 OBSTACLE_COLUMNS = ("kind", "cx", "cy", "half_length", "half_width", "yaw", "height")
+ROOF_COLUMNS = ("cx", "cy", "half_length", "half_width", "yaw", "bottom", "top")
 
 # Generated obstacles keep at least twice this much open ground between any
 # two footprints and from the map edge. The blocked grid grows each obstacle
@@ -175,6 +185,24 @@ def _rasterise(obstacles: np.ndarray, cs: float, nx: int, ny: int) -> tuple[np.n
         t[m] = np.float32(row[6])
         kind[y0:y1, x0:x1][m] = k
     return tall, kind
+
+
+def _rasterise_roofs(roofs: np.ndarray, ground: np.ndarray, cs: float) -> np.ndarray:
+    """(2, ny, nx) float32: the underside and the top (m) of the roof over each cell, +inf and -inf where
+    none; where roofs overlap, the lowest underside and the highest top."""
+    ny, nx = ground.shape
+    ceiling = np.empty((2, ny, nx), np.float32)
+    ceiling[0], ceiling[1] = np.inf, -np.inf
+    for cx, cy, hl, hw, yaw, bottom, top in roofs.astype(np.float64):
+        got = _footprint_cells(KIND_BUILDING, cx, cy, hl, hw, yaw, cs, nx, ny)
+        if got is None:
+            continue
+        y0, y1, x0, x1, mask = got
+        g = ground[y0:y1, x0:x1]
+        lo, hi = ceiling[0, y0:y1, x0:x1], ceiling[1, y0:y1, x0:x1]
+        lo[mask] = np.minimum(lo[mask], g[mask] + np.float32(bottom))
+        hi[mask] = np.maximum(hi[mask], g[mask] + np.float32(top))
+    return ceiling
 
 
 def _shift_or(out: np.ndarray, src: np.ndarray, dy: int, dx: int) -> None:
@@ -269,18 +297,22 @@ def _float_array(source: str, name: str, value: Any) -> np.ndarray:
 
 
 def _validated(source: str, fields: dict[str, Any]) -> dict[str, Any]:
-    """The fields, checked and normalised (float32, C order), or MapFileError."""
-    missing = [n for n in MAP_FIELDS if n not in fields]
-    if missing:
-        raise MapFileError(source, missing[0], f"is missing; a map holds exactly {', '.join(MAP_FIELDS)}")
-    extra = sorted(set(fields) - set(MAP_FIELDS))
-    if extra:
-        raise MapFileError(source, extra[0], f"is not part of the format; a map holds exactly {', '.join(MAP_FIELDS)}")
-
-    # The version first: a later version may lay out the other fields differently.
+    """The fields, checked and normalised (float32, C order), or MapFileError. ``roofs`` comes back as
+    an (N, 7) array, empty for a version-1 map."""
+    if "format_version" not in fields:
+        raise MapFileError(source, "format_version", f"is missing; a map holds exactly {', '.join(MAP_FIELDS)}")
+    # The version first: it says which fields the map holds.
     version = _scalar(source, "format_version", fields["format_version"], integer=True)
-    if version != FORMAT_VERSION:
-        raise MapFileError(source, "format_version", f"is {version}, expected {FORMAT_VERSION}")
+    if version not in (1, 2):
+        raise MapFileError(source, "format_version", f"is {version}, expected 1 or 2")
+    names = MAP_FIELDS if version == 1 else MAP_FIELDS_V2
+    missing = [n for n in names if n not in fields]
+    if missing:
+        raise MapFileError(source, missing[0], f"is missing; a version-{version} map holds exactly {', '.join(names)}")
+    extra = sorted(set(fields) - set(names))
+    if extra:
+        raise MapFileError(source, extra[0], f"is not part of the format; a version-{version} map holds exactly "
+                                             f"{', '.join(names)}")
     width = _scalar(source, "width", fields["width"], integer=False)
     height = _scalar(source, "height", fields["height"], integer=False)
     cs = _scalar(source, "cell_size", fields["cell_size"], integer=False)
@@ -326,7 +358,35 @@ def _validated(source: str, fields: dict[str, Any]) -> dict[str, Any]:
     disc = np.isin(k, list(DISC_KINDS))
     bad_rows(disc & (o[:, 4] != o[:, 3]), "equal to half_length for a rock or tree (a disc)", 4)
     bad_rows(disc & (o[:, 5] != 0), "0 for a rock or tree (a disc)", 5)
-    return dict(format_version=version, width=width, height=height, cell_size=cs, ground=ground, obstacles=obstacles)
+    roofs = np.zeros((0, len(ROOF_COLUMNS)), np.float32)
+    if version == 2:
+        roofs = _validated_roofs(source, fields["roofs"], width, height)
+    return dict(format_version=version, width=width, height=height, cell_size=cs, ground=ground, obstacles=obstacles,
+                roofs=roofs)
+
+
+def _validated_roofs(source: str, value: Any, width: float, height: float) -> np.ndarray:
+    roofs = _float_array(source, "roofs", value)
+    if roofs.ndim != 2 or roofs.shape[1] != len(ROOF_COLUMNS):
+        raise MapFileError(source, "roofs", f"has shape {roofs.shape}, expected (N, 7) rows of {', '.join(ROOF_COLUMNS)}")
+    roofs = np.ascontiguousarray(roofs, dtype=np.float32)
+    r = roofs.astype(np.float64)
+
+    def bad_rows(mask: np.ndarray, problem: str, col: int) -> None:
+        if mask.any():
+            i = int(np.flatnonzero(mask)[0])
+            raise MapFileError(source, "roofs", f"row {i} column {ROOF_COLUMNS[col]!r} is {roofs[i, col]!r}, "
+                                                f"expected {problem}")
+
+    for col in range(r.shape[1]):
+        bad_rows(~np.isfinite(r[:, col]), "a finite number", col)
+    bad_rows((r[:, 0] < 0) | (r[:, 0] > width), f"a centre x inside the map, 0..{width:g} m", 0)
+    bad_rows((r[:, 1] < 0) | (r[:, 1] > height), f"a centre y inside the map, 0..{height:g} m", 1)
+    bad_rows(r[:, 2] <= 0, "a half length > 0 m", 2)
+    bad_rows(r[:, 3] <= 0, "a half width > 0 m", 3)
+    bad_rows(r[:, 5] <= 0, "an underside above the ground, > 0 m", 5)
+    bad_rows(r[:, 6] <= r[:, 5], "a top above the roof's underside (column 'bottom')", 6)
+    return roofs
 
 
 # --------------------------------------------------------------------------
@@ -353,17 +413,21 @@ class ArenaMap:
     cell_size: float
     ground: np.ndarray
     obstacles: np.ndarray
+    roofs: np.ndarray = field(default_factory=lambda: np.zeros((0, len(ROOF_COLUMNS)), np.float32))
     top: np.ndarray = field(init=False, repr=False)
+    ceiling: np.ndarray = field(init=False, repr=False)
     kind: np.ndarray = field(init=False, repr=False)
     blocked: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         v = _validated("ArenaMap", dict(format_version=FORMAT_VERSION, width=self.width, height=self.height,
-                                        cell_size=self.cell_size, ground=self.ground, obstacles=self.obstacles))
+                                        cell_size=self.cell_size, ground=self.ground, obstacles=self.obstacles,
+                                        roofs=self.roofs))
         cs, ground, obstacles = v["cell_size"], v["ground"], v["obstacles"]
         # Own copies, so that a caller changing its arrays cannot change the map.
         ground = _frozen(np.array(ground, dtype=np.float32, order="C", copy=True))
         obstacles = _frozen(np.array(obstacles, dtype=np.float32, order="C", copy=True))
+        roofs = _frozen(np.array(v["roofs"], dtype=np.float32, order="C", copy=True))
         ny, nx = ground.shape
         tall, kind = _rasterise(obstacles, cs, nx, ny)
         top = ground + tall
@@ -371,7 +435,8 @@ class ArenaMap:
         blocked |= _steep(ground, cs)
         blocked |= _edge_margin(ny, nx, cs, v["width"], v["height"], AGENT_RADIUS)
         for name, value in (("width", v["width"]), ("height", v["height"]), ("cell_size", cs),
-                            ("ground", ground), ("obstacles", obstacles), ("top", _frozen(top)),
+                            ("ground", ground), ("obstacles", obstacles), ("roofs", roofs), ("top", _frozen(top)),
+                            ("ceiling", _frozen(_rasterise_roofs(roofs, ground, cs))),
                             ("kind", _frozen(kind)), ("blocked", _frozen(blocked)), ("_hash", None)):
             object.__setattr__(self, name, value)
 
@@ -383,15 +448,17 @@ class ArenaMap:
 
     @classmethod
     def from_arrays(cls, width: float, height: float, cell_size: float, ground: Any, obstacles: Any, *,
-                    source: str = "ArenaMap.from_arrays") -> "ArenaMap":
+                    roofs: Any = None, source: str = "ArenaMap.from_arrays") -> "ArenaMap":
         """A map from arrays built in code, validated as a file would be.
 
         ``ground`` is ``(height/cell_size, width/cell_size)`` floats, ``obstacles``
-        ``(N, 7)`` floats (N may be 0). Raises MapFileError naming ``source``.
+        ``(N, 7)`` floats (N may be 0), ``roofs`` None or ``(N, 7)`` floats (ROOF_COLUMNS).
+        Raises MapFileError naming ``source``.
         """
+        roofs = np.zeros((0, len(ROOF_COLUMNS)), np.float32) if roofs is None else roofs
         v = _validated(source, dict(format_version=FORMAT_VERSION, width=width, height=height,
-                                    cell_size=cell_size, ground=ground, obstacles=obstacles))
-        return cls(v["width"], v["height"], v["cell_size"], v["ground"], v["obstacles"])
+                                    cell_size=cell_size, ground=ground, obstacles=obstacles, roofs=roofs))
+        return cls(v["width"], v["height"], v["cell_size"], v["ground"], v["obstacles"], v["roofs"])
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the map as ``.npz`` to exactly ``path``, atomically.
@@ -415,22 +482,30 @@ class ArenaMap:
                 pass
             raise
 
+    @property
+    def format_version(self) -> int:
+        """The version the map is saved as: 1 without roofs (readable by every reader), else 2."""
+        return 2 if len(self.roofs) else 1
+
     def _stored_fields(self) -> dict[str, np.ndarray]:
-        return dict(
-            format_version=np.asarray(FORMAT_VERSION, np.int64),
+        fields = dict(
+            format_version=np.asarray(self.format_version, np.int64),
             width=np.asarray(self.width, np.float64),
             height=np.asarray(self.height, np.float64),
             cell_size=np.asarray(self.cell_size, np.float64),
             ground=self.ground,
             obstacles=self.obstacles,
         )
+        if self.format_version == 2:
+            fields["roofs"] = self.roofs
+        return fields
 
     def content_hash(self) -> str:
         """sha256 hex of the stored fields: equal maps, equal hashes (the navmesh cache key)."""
         if self._hash is None:
             h = hashlib.sha256()
-            h.update(struct.pack("<qddd", FORMAT_VERSION, self.width, self.height, self.cell_size))
-            for a in (self.ground, self.obstacles):
+            h.update(struct.pack("<qddd", self.format_version, self.width, self.height, self.cell_size))
+            for a in (self.ground, self.obstacles) + ((self.roofs,) if len(self.roofs) else ()):
                 h.update(struct.pack("<qq", *a.shape))
                 h.update(np.ascontiguousarray(a, dtype="<f4").tobytes())
             object.__setattr__(self, "_hash", h.hexdigest())
@@ -559,7 +634,7 @@ def load_map(path: str | os.PathLike) -> ArenaMap:
             except Exception as e:  # a damaged member: zlib.error, BadZipFile, ...
                 raise MapFileError(source, name, f"is damaged ({type(e).__name__}: {e})") from None
     v = _validated(source, fields)
-    return ArenaMap(v["width"], v["height"], v["cell_size"], v["ground"], v["obstacles"])
+    return ArenaMap(v["width"], v["height"], v["cell_size"], v["ground"], v["obstacles"], v["roofs"])
 
 
 # --------------------------------------------------------------------------
@@ -642,6 +717,7 @@ class _Placer:
         self.reserved[:b, :] = self.reserved[-b:, :] = True
         self.reserved[:, :b] = self.reserved[:, -b:] = True
         self.rows: list[tuple[float, ...]] = []
+        self.roofs: list[tuple[float, ...]] = []
 
     def place(self, kind: int, cx: float, cy: float, hl: float, hw: float, yaw: float, h: float) -> bool:
         """Add the obstacle when it keeps its clearance; whether it did."""
@@ -667,6 +743,11 @@ class _Placer:
     def add(self, kind: int, cx: float, cy: float, hl: float, hw: float, yaw: float, h: float) -> None:
         """Add an obstacle without a check, inside a rectangle claimed by ``reserve`` or ``mark``."""
         self.rows.append(self._row(kind, cx, cy, hl, hw, yaw, h))
+
+    def add_roof(self, cx: float, cy: float, hl: float, hw: float, yaw: float, bottom: float, top: float) -> None:
+        """Add a roof (ROOF_COLUMNS) over a rectangle claimed by ``reserve``."""
+        yaw = math.remainder(yaw, 2.0 * math.pi)
+        self.roofs.append(tuple(float(np.float32(v)) for v in (cx, cy, hl, hw, yaw, bottom, top)))
 
     @staticmethod
     def _row(kind, cx, cy, hl, hw, yaw, h) -> tuple[float, ...]:

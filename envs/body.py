@@ -128,11 +128,11 @@ def part_point(parts, k, ex, ey, i):
 
 
 @njit(cache=True)
-def part_in_sight(top, cs, ex, ey, ez, parts, k):
+def part_in_sight(top, ceiling, cs, ex, ey, ez, parts, k):
     """Some surface point of body part k is in line of sight from the eye."""
     for i in range(PART_POINTS):
         px, py, pz = part_point(parts, k, ex, ey, i)
-        if line_of_sight(top, cs, ex, ey, ez, px, py, pz):
+        if line_of_sight(top, ceiling, cs, ex, ey, ez, px, py, pz):
             return True
     return False
 

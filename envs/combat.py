@@ -120,7 +120,7 @@ def _rule_aim(st, a, prm, parts_b, ox, oy, oz, t, u_radius, u_angle):
 
 
 @njit(cache=True)
-def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pending_damage):
+def _shoot(st, world, a, b, prm, top, ceiling, cs, rand, ri, parts_b, shots, n_shot, pending_damage):
     """Fire one round from a at b. Returns the next random index."""
     ox, oy, oz = eye_position(st, a)
     t = world[W_TIME]
@@ -135,7 +135,7 @@ def _shoot(st, world, a, b, prm, top, cs, rand, ri, parts_b, shots, n_shot, pend
         pitch = st[a, S_PITCH] + st[a, S_RECOIL_PITCH] + rr * math.sin(th)
     dx, dy, dz = math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)
     rng = prm[P_RANGE]
-    f = segment_hit(top, cs, ox, oy, oz, ox + dx * rng, oy + dy * rng, oz + dz * rng)
+    f = segment_hit(top, ceiling, cs, ox, oy, oz, ox + dx * rng, oy + dy * rng, oz + dz * rng)
     t_obstacle = f * rng if f <= 1.0 else rng
     t_body, part = ray_body(parts_b, ox, oy, oz, dx, dy, dz)
     damage = 0.0

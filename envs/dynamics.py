@@ -160,7 +160,7 @@ def _footsteps(st, world, a, b, prm, rand, ri):
 
 
 @njit(cache=True)
-def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, n_shot, jitter_out, nav_path):
+def step_kernel(st, world, actions, prm, top, ceiling, ground, blocked, cs, rand, shots, n_shot, jitter_out, nav_path):
     """Advance the match by one decision. Returns True if someone died."""
     for a in range(NUM_AGENTS):
         for c in (S_DMG_TAKEN_STEP, S_DMG_DEALT_STEP, S_SHOTS_STEP, S_HITS_STEP, S_BLIND_SHOTS_STEP,
@@ -233,7 +233,7 @@ def step_kernel(st, world, actions, prm, top, ground, blocked, cs, rand, shots, 
             cool = st[a, S_FIRE_COOLDOWN] - dt
             if actions[a, sp.H_FIRE] == 1 and st[a, S_MAG] >= 1 and st[a, S_RELOAD_LEFT] <= 0:
                 if cool <= 0.0:
-                    ri = _shoot(st, world, a, b, prm, top, cs, rand, ri % (NUM_RAND_SHOTS - RAND_PER_SHOT), parts[b],
+                    ri = _shoot(st, world, a, b, prm, top, ceiling, cs, rand, ri % (NUM_RAND_SHOTS - RAND_PER_SHOT), parts[b],
                                 shots, n_shot, pending)
                     cool += prm[P_ROUND_PERIOD]
                     if st[a, S_MAG] < 1 and st[a, S_RESERVE] >= 1:

@@ -103,6 +103,14 @@ def map_stats(arena_map: ArenaMap) -> dict:
     near = _cover_near(m)
     main = reachable(m)
     kinds = m.obstacles[:, 0].astype(int) if len(m.obstacles) else np.zeros(0, int)
+    # a building is a connected block of building cells (a house with rooms is many wall rows)
+    building_cells = m.kind == KIND_BUILDING
+    building_labels = np.zeros(building_cells.shape, np.int64)
+    _label(building_cells, building_labels)
+    roofed = m.ceiling[0] < np.inf
+    roof_labels = np.zeros(roofed.shape, np.int64)
+    n_roofed = len(_label(roofed, roof_labels)) - 1
+    indoors = roofed & walk
     out = {
         "size_m": [m.width, m.height],
         "relief_m": float(m.ground.max() - m.ground.min()),
@@ -111,30 +119,30 @@ def map_stats(arena_map: ArenaMap) -> dict:
         "walkable_share": float(walk.mean()),
         "cover_within_10m_share": float(near[walk].mean()) if walk.any() else 0.0,
         "far_from_cover_share": float(1.0 - near[walk].mean()) if walk.any() else 0.0,
-        "buildings": int((kinds == KIND_BUILDING).sum()),
+        "buildings": int(building_labels.max()),
+        "buildings_with_rooms": int(n_roofed),
         "walls": int((kinds == KIND_WALL).sum()),
         "obstacles": int(len(kinds)),
-        "interior_area_m2": 0.0,  # the 2.5-D grid has no roofs yet: nothing is indoors
+        "interior_area_m2": float(indoors.sum() * cs * cs),  # walkable ground under a roof
         "unreachable_share": float((walk & ~main).sum() / max(walk.sum(), 1)),
         "regions": [],
     }
     ny, nx = m.ground.shape
     yc = (np.arange(ny) + 0.5) * cs
     xc = (np.arange(nx) + 0.5) * cs
-    centres_x = m.obstacles[:, 1] if len(m.obstacles) else np.zeros(0)
-    centres_y = m.obstacles[:, 2] if len(m.obstacles) else np.zeros(0)
     for r, (x0, y0, x1, y1) in enumerate(spawn_regions(m.width, m.height)):
         iy = (yc >= y0) & (yc < y1)
         ix = (xc >= x0) & (xc < x1)
         w = walk[np.ix_(iy, ix)]
-        inside = (centres_x >= x0) & (centres_x < x1) & (centres_y >= y0) & (centres_y < y1)
+        window = np.ix_(iy, ix)
         out["regions"].append({
             "region": r,
             "relief_m": float(np.ptp(m.ground[np.ix_(iy, ix)])),
             "walkable_share": float(w.mean()),
             "cover_within_10m_share": float(near[np.ix_(iy, ix)][w].mean()) if w.any() else 0.0,
             "open_share": float(1.0 - near[np.ix_(iy, ix)][w].mean()) if w.any() else 0.0,
-            "buildings": int(((kinds == KIND_BUILDING) & inside).sum()),
+            "buildings": int(len(np.unique(building_labels[window][building_labels[window] > 0]))),
+            "interior_area_m2": float(indoors[window].sum() * cs * cs),
             "unreachable_share": float((w & ~main[np.ix_(iy, ix)]).sum() / max(w.sum(), 1)),
         })
     assert len(out["regions"]) == NUM_REGIONS
@@ -149,14 +157,14 @@ def format_stats(stats: dict) -> str:
         f"{stats['steepest_walkable_deg']:.1f} deg (limit {MAX_SLOPE_DEG:g}), too steep {100 * stats['steep_share']:.1f}%",
         f"walkable {100 * stats['walkable_share']:.1f}%, of it within 10 m of cover "
         f"{100 * stats['cover_within_10m_share']:.1f}%, cut off from the rest {100 * stats['unreachable_share']:.2f}%",
-        f"{stats['obstacles']} obstacles: {stats['buildings']} buildings, {stats['walls']} walls; "
-        f"interior area {stats['interior_area_m2']:g} m2",
-        "region  relief  walkable  near cover  buildings  cut off",
+        f"{stats['obstacles']} obstacles: {stats['buildings']} buildings ({stats['buildings_with_rooms']} with "
+        f"rooms under a roof), {stats['walls']} walls; interior area {stats['interior_area_m2']:,.0f} m2",
+        "region  relief  walkable  near cover  buildings  indoors  cut off",
     ]
     for r in stats["regions"]:
         lines.append(f"{r['region']:>6}  {r['relief_m']:5.1f} m  {100 * r['walkable_share']:7.1f}%  "
                      f"{100 * r['cover_within_10m_share']:9.1f}%  {r['buildings']:9d}  "
-                     f"{100 * r['unreachable_share']:6.2f}%")
+                     f"{r['interior_area_m2']:5.0f} m2  {100 * r['unreachable_share']:6.2f}%")
     return "\n".join(lines)
 
 
@@ -183,6 +191,10 @@ def draw_map(arena_map: ArenaMap, path, plan=None, title: str | None = None) -> 
     rgb = base[None, None, :] * (0.55 + 0.45 * shade[..., None])
     steep = _steep(m.ground, m.cell_size)
     rgb[steep] = rgb[steep] * 0.55 + np.array([0.45, 0.35, 0.3]) * 0.45
+    from envs.render import ROOM_COLOUR
+
+    rooms = m.ceiling[0] < np.inf
+    rgb[rooms] = ROOM_COLOUR / 255.0
     kind = m.kind.astype(int)
     solid = kind > 0
     rgb[solid] = KIND_COLOURS[kind[solid]] / 255.0
@@ -209,6 +221,8 @@ def draw_map(arena_map: ArenaMap, path, plan=None, title: str | None = None) -> 
         ax.text(x0 + 4, y1 - 4, f"region {r}", color="white", fontsize=8, va="top")
     present = sorted(set(np.unique(kind[solid]).tolist()))
     handles += [Patch(color=KIND_COLOURS[k] / 255.0, label=OBSTACLE_KINDS[k - 1].replace("_", " ")) for k in present]
+    if rooms.any():
+        handles.append(Patch(color=ROOM_COLOUR / 255.0, label="floor under a roof (rooms)"))
     handles.append(Patch(color=tuple(base * 0.55 + np.array([0.45, 0.35, 0.3]) * 0.45), label=f"steeper than {MAX_SLOPE_DEG:g} deg"))
     handles.append(plt.Line2D([], [], color="k", lw=0.5, alpha=0.5, label="5 m contours"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=6, fontsize=9, frameon=False)

@@ -113,7 +113,7 @@ def _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, B, max_s
 
 
 @njit(cache=True)
-def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, parts):
+def _observe_opponent(st, world, prm, top, ceiling, ground, cs, track, regions, a, O, parts):
     """What agent a knows of the other; returns the last known position (known, x, y, z)."""
     t = world[W_TIME]
     w, h = prm[P_MAP_W], prm[P_MAP_H]
@@ -198,7 +198,7 @@ def _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, O, par
     if known:
         _put_local(O, O_KNOWN_L, yaw, kx - x, ky - y, kz - z, sp.LOCAL_M)
         tz = ground_at(ground, cs, kx, ky) + EYE_HEIGHT[ST_STAND]
-        O[O_KNOWN_LOS] = 1.0 if line_of_sight(top, cs, ex, ey, ez, kx, ky, tz) else 0.0
+        O[O_KNOWN_LOS] = 1.0 if line_of_sight(top, ceiling, cs, ex, ey, ez, kx, ky, tz) else 0.0
         if rx0 <= kx <= rx1 and ry0 <= ky <= ry1:
             O[O_SAME_REGION] = 1.0
     O[O_KNOWN_AGE] = _age(t, known_t, sp.MEMORY_S)
@@ -311,7 +311,7 @@ def _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, E, ld
 
 
 @njit(cache=True)
-def observe_kernel(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, track, prev_action, regions, basic, opp,
+def observe_kernel(st, world, prm, top, ceiling, ground, blocked, obst_h2, ground2, cs, track, prev_action, regions, basic, opp,
                    env, masks, max_steps, lidar_kind, lidar_dist_height, nav_path):
     """Write every agent's observation vectors and masks from the state and
     what ``sense_kernel`` cast (the images, the lidar's hits); writes no state."""
@@ -322,7 +322,7 @@ def observe_kernel(st, world, prm, top, ground, blocked, obst_h2, ground2, cs, t
         env[a, :] = 0.0
         _observe_basic(st, world, prm, ground, cs, prev_action, regions, a, basic[a], max_steps, nav_path[a])
         body_parts(st, 1 - a, parts)
-        _observe_opponent(st, world, prm, top, ground, cs, track, regions, a, opp[a], parts)
+        _observe_opponent(st, world, prm, top, ceiling, ground, cs, track, regions, a, opp[a], parts)
         _observe_env(st, world, prm, ground, obst_h2, ground2, cs, regions, a, env[a],
                      lidar_dist_height[a, 0], lidar_kind[a], lidar_dist_height[a, 1])
         for v in (basic[a], opp[a], env[a]):

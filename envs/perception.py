@@ -16,7 +16,7 @@ from envs.raycast import depth_column, lidar_ray, line_of_sight, ray_disc
 
 
 @njit(cache=True)
-def perceive_kernel(st, world, prm, top, cs, track):
+def perceive_kernel(st, world, prm, top, ceiling, cs, track):
     """Who sees whom, and what each side remembers of the other."""
     t = world[W_TIME]
     parts = np.empty((3, 5))
@@ -32,7 +32,7 @@ def perceive_kernel(st, world, prm, top, cs, track):
         for k in range(3):
             seen = False
             if in_fov and dist <= prm[P_VIEW_RANGE] and st[b, S_ALIVE] > 0:
-                seen = part_in_sight(top, cs, ex, ey, ez, parts, k)
+                seen = part_in_sight(top, ceiling, cs, ex, ey, ez, parts, k)
             st[a, S_PART_VIS0 + k] = 1.0 if seen else 0.0
             vis = vis or seen
         st[a, S_VISIBLE] = 1.0 if vis else 0.0
@@ -50,7 +50,7 @@ def perceive_kernel(st, world, prm, top, cs, track):
 
 
 @njit(cache=True)
-def _render_depth(st, prm, tops, levels, cs, a, parts, D, tan_rows, inv_cos, column_dirs):
+def _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, D, tan_rows, inv_cos, column_dirs, roof_d):
     """The first-person depth image, normalised."""
     b = 1 - a
     yaw, pitch = st[a, S_YAW], st[a, S_PITCH]
@@ -69,8 +69,8 @@ def _render_depth(st, prm, tops, levels, cs, a, parts, D, tan_rows, inv_cos, col
         lx, ly = column_dirs[c, 0], column_dirs[c, 1]
         dx, dy = lx * cyaw - ly * syaw, lx * syaw + ly * cyaw
         od = ray_disc(ex, ey, dx, dy, tcx, tcy, 0.3)
-        depth_column(tops, levels, cs, ex, ey, dx, dy, ez, tan_rows, inv_cos, prm[P_DEPTH_RANGE], prm[P_MAX_TOP],
-                     od, opp_top, D, c)
+        depth_column(tops, levels, ceiling, cs, ex, ey, dx, dy, ez, tan_rows, inv_cos, prm[P_DEPTH_RANGE],
+                     prm[P_MAX_TOP], od, opp_top, D, c, roof_d)
     dr = prm[P_DEPTH_RANGE]
     for r in range(DEPTH_H):
         for c in range(DEPTH_W):
@@ -79,7 +79,7 @@ def _render_depth(st, prm, tops, levels, cs, a, parts, D, tan_rows, inv_cos, col
 
 
 @njit(cache=True)
-def _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, L, ldist, lkind, lheight):
+def _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, L, ldist, lkind, lheight):
     """The lidar ring; keeps each ray's distance, kind and obstacle height for the env vector."""
     b = 1 - a
     x, y, z = st[a, S_X], st[a, S_Y], st[a, S_Z]
@@ -94,7 +94,7 @@ def _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, L, ldist, lki
         od = -1.0
         if st[b, S_ALIVE] > 0 and parts[PART_HEAD, 3] > lz and parts[PART_LEGS, 2] < lz:
             od = ray_disc(x, y, dx, dy, tcx, tcy, 0.3)
-        d, kd, ht = lidar_ray(tops, levels, kind, cs, x, y, dx, dy, lz, lr, od)
+        d, kd, ht = lidar_ray(tops, levels, ceiling, kind, cs, x, y, dx, dy, lz, lr, od)
         ldist[i], lkind[i] = d, kd
         lheight[i] = ht - ground_at(ground, cs, x + dx * d, y + dy * d) if kd > 0 else 0.0
         L[i, 0] = min(d / lr, 1.0)
@@ -115,7 +115,7 @@ def known_threat(st, a):
 
 
 @njit(cache=True)
-def _find_cover(st, prm, top, ground, blocked, cs, a, ldist, lkind):
+def _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, ldist, lkind):
     """Cover from the threat (S_COVER_*): just behind the nearest obstacle of
     each lidar sector, hidden from the last known position when the line from
     there to the threat is blocked within 10 m; the nearest such spot."""
@@ -153,7 +153,7 @@ def _find_cover(st, prm, top, ground, blocked, cs, a, ldist, lkind):
             exposed = False
             for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
                 sx, sy = cx - uy * side, cy + ux * side
-                if line_of_sight(top, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
+                if line_of_sight(top, ceiling, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
                     exposed = True
                     break
             if exposed:
@@ -165,16 +165,17 @@ def _find_cover(st, prm, top, ground, blocked, cs, a, ldist, lkind):
 
 
 @njit(cache=True)
-def sense_kernel(st, prm, tops, levels, kind, top, ground, blocked, cs, depth, lidar, lidar_kind, lidar_dist_height,
+def sense_kernel(st, prm, tops, levels, ceiling, kind, top, ground, blocked, cs, depth, lidar, lidar_kind, lidar_dist_height,
                  column_dirs):
     """Cast every agent's rays: the depth image, the lidar ring (with each
     ray's hit kept for the env vector), and the cover they show."""
     parts = np.empty((3, 5))
     tan_rows = np.empty(DEPTH_H)
     inv_cos = np.empty(DEPTH_H)
+    roof_d = np.empty(DEPTH_H)
     for a in range(NUM_AGENTS):
         body_parts(st, 1 - a, parts)
-        _render_depth(st, prm, tops, levels, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs)
-        _cast_lidar(st, prm, tops, levels, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[a, 0],
+        _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs, roof_d)
+        _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[a, 0],
                     lidar_kind[a], lidar_dist_height[a, 1])
-        _find_cover(st, prm, top, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a])
+        _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a])

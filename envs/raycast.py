@@ -15,6 +15,11 @@ taken on the 0.5 m grid, so a perception ray sees what the plain walk sees,
 in fewer steps over open ground. Each depth-image column is resolved in one
 walk: rows are filled bottom-up as the walk passes the heights they look at.
 
+Roofs (``ceiling[0]`` the underside, ``ceiling[1]`` the top of the slab over a cell; +inf and -inf where
+there is none) are a second solid a ray may pass below or above: level 0 of the pyramid holds the columns
+alone, the coarser levels the taller of the columns and the roofs, so that every walk looks at a roofed
+cell on the 0.5 m grid.
+
 Shots and lines of sight use the plain walk of the 0.5 m grid.
 """
 
@@ -31,13 +36,15 @@ PYRAMID_LEVELS = 7
 # depth walk takes the base grid plainly, and climbs the pyramid only beyond.
 DEPTH_NEAR_M = 12.0
 _FAR = 1.0e30
+ROOF_KIND = 1  # what the lidar reports for a roof's edge: a building
 # A walk that steps down a level at distance t picks the child cell holding
 # the point at t + _NUDGE: the one the ray enters when t lies on a border.
 _NUDGE = 1.0e-6
 
 
-def build_pyramid(top: np.ndarray):
-    """Max-pooled copies of ``top`` per level, packed into one flat array.
+def build_pyramid(top: np.ndarray, ceiling: np.ndarray | None = None):
+    """Max-pooled copies of ``top`` per level, packed into one flat array; from level 1 on the roofs'
+    tops (``ceiling[1]``) count too.
 
     Level k (cells of ``2**k`` base cells) occupies
     ``tops[levels[k, 0]:][: levels[k, 1] * levels[k, 2]]`` row-major with
@@ -46,8 +53,8 @@ def build_pyramid(top: np.ndarray):
     occludes. Returns ``(tops, levels)``.
     """
     t_levels = [np.asarray(top, np.float32)]
-    for _ in range(1, PYRAMID_LEVELS):
-        t = t_levels[-1]
+    for level in range(1, PYRAMID_LEVELS):
+        t = t_levels[-1] if level > 1 or ceiling is None else np.maximum(t_levels[0], ceiling[1])
         t = np.pad(t, ((0, t.shape[0] % 2), (0, t.shape[1] % 2)), constant_values=-1.0e6)
         ny, nx = t.shape[0] // 2, t.shape[1] // 2
         t_levels.append(t.reshape(ny, 2, nx, 2).max(axis=(1, 3)))
@@ -80,16 +87,29 @@ def _dda_start(x, y, dx, dy, cs):
     return ix, iy, step_x, step_y, t_max_x, t_max_y, t_dx, t_dy
 
 
+@njit(cache=True, inline="always")
+def _roof_entry(lo, hi, z_in, z_out, t, t_next, z0, slope):
+    """Where (distance along the walk) a ray crossing a cell from t to t_next at heights z_in -> z_out first
+    meets the roof slab [lo, hi] over it, or _FAR."""
+    if max(z_in, z_out) <= lo or min(z_in, z_out) >= hi:
+        return _FAR
+    if lo <= z_in <= hi:
+        return t  # through the slab's edge
+    # from below (rising) or from above (falling) inside the cell
+    return ((lo if z_in < lo else hi) - z0) / slope
+
+
 @njit(cache=True)
-def segment_hit(top, cs, x0, y0, z0, x1, y1, z1):
+def segment_hit(top, ceiling, cs, x0, y0, z0, x1, y1, z1):
     """Fraction in [0, 1] of the segment p0 -> p1 at which it first enters a
-    solid column, or 2.0 when the segment is clear."""
+    solid column or a roof, or 2.0 when the segment is clear."""
     ny, nx = top.shape
     ddx, ddy = x1 - x0, y1 - y0
     length = math.sqrt(ddx * ddx + ddy * ddy)
     if length < 1e-9:
         ix, iy = int(x0 / cs), int(y0 / cs)
-        if 0 <= ix < nx and 0 <= iy < ny and top[iy, ix] > min(z0, z1):
+        if 0 <= ix < nx and 0 <= iy < ny and (top[iy, ix] > min(z0, z1) or (
+                ceiling[0, iy, ix] < max(z0, z1) and ceiling[1, iy, ix] > min(z0, z1))):
             return 0.0
         return 2.0
     dx, dy = ddx / length, ddy / length
@@ -103,11 +123,14 @@ def segment_hit(top, cs, x0, y0, z0, x1, y1, z1):
         h = top[iy, ix]
         z_in = z0 + slope * t
         z_out = z0 + slope * t_next
+        lo = ceiling[0, iy, ix]
+        roof = _FAR if lo == math.inf else _roof_entry(lo, ceiling[1, iy, ix], z_in, z_out, t, t_next, z0, slope)
         if h > min(z_in, z_out):
-            if z_in < h:
-                return t / length
-            # descending onto the column's top inside the cell
-            return ((h - z0) / slope) / length
+            # into the column's side, or descending onto its top inside the cell
+            column = t if z_in < h else (h - z0) / slope
+            return min(column, roof) / length
+        if roof < _FAR:
+            return roof / length
         if t_max_x < t_max_y:
             t = t_max_x
             t_max_x += t_dx
@@ -120,9 +143,9 @@ def segment_hit(top, cs, x0, y0, z0, x1, y1, z1):
 
 
 @njit(cache=True)
-def line_of_sight(top, cs, x0, y0, z0, x1, y1, z1):
+def line_of_sight(top, ceiling, cs, x0, y0, z0, x1, y1, z1):
     """True when nothing solid lies between the two points."""
-    return segment_hit(top, cs, x0, y0, z0, x1, y1, z1) > 1.0
+    return segment_hit(top, ceiling, cs, x0, y0, z0, x1, y1, z1) > 1.0
 
 
 @njit(cache=True, inline="always")
@@ -180,6 +203,25 @@ def _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r):
 
 
 @njit(cache=True, inline="always")
+def _roof_rows(eye, tan_rows, lo, hi, t, t_next, r, roof_d):
+    """Rows 0..r (the open ones) that meet a roof slab [lo, hi] over a base cell crossed from t to t_next:
+    the horizontal distance of the first meeting into ``roof_d`` (cells come nearest first, so a row's
+    first is its nearest)."""
+    d0 = max(t, 0.05)
+    for row in range(r + 1):
+        if roof_d[row] < _FAR:
+            continue
+        tan = tan_rows[row]
+        z_in, z_out = eye + d0 * tan, eye + t_next * tan
+        if max(z_in, z_out) <= lo or min(z_in, z_out) >= hi:
+            continue
+        if lo <= z_in <= hi:
+            roof_d[row] = d0
+        else:
+            roof_d[row] = ((lo if z_in < lo else hi) - eye) / tan
+
+
+@njit(cache=True, inline="always")
 def _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y):
     """On to the next cell of a level: (t, ix, iy, t_x, t_y, whether the step also leaves the parent)."""
     if t_x < t_y:
@@ -194,8 +236,8 @@ def _level(levels, level, cs0):
 
 
 @njit(cache=True)
-def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
-                 opp_d, opp_top, out, col):
+def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
+                 opp_d, opp_top, out, col, roof_d):
     """Fill ``out[:, col]`` with distances (m) along one image column whose
     horizontal direction is (dx, dy); rows that see nothing within
     ``depth_range`` (horizontally) read ``depth_range``.
@@ -203,9 +245,13 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
     Row r looks at elevation tangent ``tan_rows[r]`` (row 0 at the top). The
     opponent, if this column's ray crosses its body at horizontal distance
     ``opp_d`` (< 0: it does not), is a column of height ``opp_top``.
+    Columns fill the rows from the bottom up; a roof can stop a row above rows
+    that go on (under the roof, out of a door), so its meetings are kept per
+    row in ``roof_d`` (scratch, one per row) and the nearer of the two is taken.
     """
+    roofed = False
     r = tan_rows.shape[0] - 1  # the lowest row not yet filled
-    ceiling = max(max_top, opp_top)
+    highest = max(max_top, opp_top)  # no row that climbs above this meets anything more
     opp_pending = opp_d >= 0.0
     top_level = PYRAMID_LEVELS - 1
     inv_dx, inv_dy = _inverse(dx), _inverse(dy)
@@ -225,11 +271,16 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
             break
         h = tops[iy * nx + ix]
         t_next = min(t_x, t_y, depth_range)
+        if ceiling[0, iy, ix] < math.inf:
+            if not roofed:
+                roofed = True
+                roof_d[:] = _FAR
+            _roof_rows(eye, tan_rows, ceiling[0, iy, ix], ceiling[1, iy, ix], t, t_next, r, roof_d)
         if opp_pending and opp_d <= t_next:
             opp_pending = False
             r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
         r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
-        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
+        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > highest):
             t = depth_range
             break
         t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
@@ -249,12 +300,17 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
             iy = _child(iy, cs, y + dy * (t + _NUDGE))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             continue
+        if level == 0 and ceiling[0, iy, ix] < math.inf:
+            if not roofed:
+                roofed = True
+                roof_d[:] = _FAR
+            _roof_rows(eye, tan_rows, ceiling[0, iy, ix], ceiling[1, iy, ix], t, t_next, r, roof_d)
         if opp_pending and opp_d <= t_next:
             opp_pending = False
             r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
         if h >= low:  # a base cell the rows may hit
             r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
-        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > ceiling):
+        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > highest):
             break
         # on to the next cell of this level, and up a level on leaving the parent
         t, ix, iy, t_x, t_y, leaves_parent = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x,
@@ -266,10 +322,14 @@ def depth_column(tops, levels, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, d
     while r >= 0:
         out[r, col] = depth_range
         r -= 1
+    if roofed:
+        for row in range(tan_rows.shape[0]):
+            if roof_d[row] < _FAR:
+                out[row, col] = min(out[row, col], roof_d[row] * inv_cos_rows[row])
 
 
 @njit(cache=True)
-def lidar_ray(tops, levels, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
+def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
     """Walk a horizontal ray at height z. Returns (distance, kind, top height);
     kind is the obstacle kind (0 for bare ground), -1 for the opponent (when
     its body is crossed at ``opp_d`` before anything else) and -2 for nothing
@@ -290,6 +350,8 @@ def lidar_ray(tops, levels, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
         if 0.0 <= opp_d <= t:
             return opp_d, -1, 0.0
         h = tops[base + iy * nx + ix]
+        if level == 0 and ceiling[0, iy, ix] <= z <= ceiling[1, iy, ix]:
+            return t, ROOF_KIND, ceiling[1, iy, ix]
         if h > z:
             if level == 0:
                 return t, kind[iy, ix], h

@@ -27,13 +27,15 @@ KIND_COLOURS = np.array([
     [40, 120, 50],  # tree
 ], np.uint8)
 assert len(KIND_COLOURS) == len(sp.OBSTACLE_KINDS) + 1
+ROOM_COLOUR = np.array([205, 185, 160], np.uint8)  # the floor under a roof: rooms seen through it
 
 _background_cache: dict[int, tuple[np.ndarray, float]] = {}
 
 
 def map_picture(m: ArenaMap, scale: float) -> np.ndarray:
     """The map from above at ``scale`` pixels per metre, (H, W, 3) uint8, north up: ground shaded by
-    height, obstacles coloured by kind (KIND_COLOURS)."""
+    height, obstacles coloured by kind (KIND_COLOURS), the floor under roofs in ROOM_COLOUR (the roof
+    left off, so that rooms show)."""
     w_px, h_px = max(int(m.width * scale), 1), max(int(m.height * scale), 1)
     # nearest-cell sampling, y flipped so north is up
     xs = np.minimum(((np.arange(w_px) + 0.5) / scale / m.cell_size).astype(int), m.kind.shape[1] - 1)
@@ -45,6 +47,8 @@ def map_picture(m: ArenaMap, scale: float) -> np.ndarray:
     img[..., 0] = (150 + 40 * g).astype(np.uint8)
     img[..., 1] = (175 + 40 * g).astype(np.uint8)
     img[..., 2] = (120 + 30 * g).astype(np.uint8)
+    indoors = m.ceiling[0][np.ix_(ys, xs)] < np.inf
+    img[indoors] = ROOM_COLOUR
     solid = kind > 0
     img[solid] = KIND_COLOURS[kind[solid]]
     return img

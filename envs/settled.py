@@ -50,6 +50,14 @@ BRIDGE_HALF_WIDTH_M = 3.0
 ROAD_HALF_WIDTH_M = 3.0
 ROAD_SHOULDER_M = 5.0
 STREET_HALF_WIDTH_M = 4.0
+# Houses one can go into: walls 0.3 m thick, a roof 0.3 m thick whose underside is the lintel of every
+# door and window; doors wide enough that the blocked grid keeps a way through them.
+P_ROOMS = 0.7  # of the houses along the streets (big enough for rooms)
+WALL_HALF_M = 0.15
+ROOM_HEIGHT_M = 3.0
+ROOF_UNDERSIDE_M = 2.7
+DOOR_WIDTH_M = 3.2
+WINDOW_SILL_M = 1.0
 ROAD_MAX_GRADE = math.tan(math.radians(12.0))
 _ROUTE_CELL = 4.0  # metres per cell of the road-routing grid
 
@@ -63,6 +71,8 @@ class Settlement:
     streets: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) centre lines
     buildings: int = 0
     compounds: list = field(default_factory=list)  # (cx, cy, half_length, half_width, yaw, gate (x, y))
+    # (cx, cy, half_length, half_width, yaw, door (x, y) on the outer face, a point 2 m inside the door)
+    houses_with_rooms: list = field(default_factory=list)
 
 
 @dataclass
@@ -143,7 +153,8 @@ def plan_settled_map(width: float = am.DEFAULT_WIDTH, height: float = am.DEFAULT
     _crates(rng, placer, plan, width, height, counts["crate"])
 
     obstacles = np.array(placer.rows, dtype=np.float32).reshape(-1, len(am.OBSTACLE_COLUMNS))
-    arena_map = ArenaMap.from_arrays(width, height, cell_size, ground.astype(np.float32), obstacles,
+    roofs = np.array(placer.roofs, dtype=np.float32).reshape(-1, len(am.ROOF_COLUMNS))
+    arena_map = ArenaMap.from_arrays(width, height, cell_size, ground.astype(np.float32), obstacles, roofs=roofs,
                                      source="generate_settled_map")
     return arena_map, plan
 
@@ -551,6 +562,10 @@ def _build_settlement(rng, placer: _Placer, s: Settlement, amount: float, densit
                         if not (compound and _compound(rng, placer, s, cx, cy, 0.5 * lot_w, 0.5 * lot_d, yaw,
                                                        (nxv, nyv))):
                             hl, hw = 0.5 * lot_w - u(1.0, 3.0), 0.5 * lot_d - u(1.5, 4.0)
+                            if rng.random() < P_ROOMS and hl >= 4.5 and hw >= 4.0:
+                                if placer.reserve(cx, cy, hl, hw, yaw):
+                                    _house_with_rooms(rng, placer, s, cx, cy, hl, hw, yaw, (nxv, nyv))
+                                continue
                             tall = u(10.0, 14.0) if rng.random() < 0.08 else u(4.0, 9.0)
                             if placer.place(KIND_BUILDING, cx, cy, hl, hw, yaw + rng.normal(0.0, 0.02), tall):
                                 s.buildings += 1
@@ -596,6 +611,64 @@ def _compound(rng, placer: _Placer, s: Settlement, cx, cy, hl, hw, yaw, towards)
             placer.add(KIND_CRATE, ax, ay, u(0.5, 0.9), u(0.5, 0.9), yaw, u(1.0, 1.8))
     s.compounds.append((cx, cy, hl, hw, yaw, at(g, -hw)))
     return True
+
+
+def _wall_with_openings(placer: _Placer, at, a0, a1, b, yaw, height, openings) -> None:
+    """A straight wall from a0 to a1 along one side of a house (at(a, b) places points), broken by
+    ``openings``: (centre, half width, sill) each, a door (sill 0) or a window (the wall below the sill
+    stays); the roof over the house is the lintel above every opening."""
+    edges = [a0]
+    for c, half, _ in sorted(openings):
+        edges += [c - half, c + half]
+    edges.append(a1)
+    for i in range(0, len(edges), 2):
+        lo, hi = edges[i], edges[i + 1]
+        if hi - lo > 0.05:
+            placer.add(KIND_BUILDING, *at(0.5 * (lo + hi), b), 0.5 * (hi - lo), WALL_HALF_M, yaw, height)
+    for c, half, sill in openings:
+        if sill > 0.0:
+            placer.add(KIND_BUILDING, *at(c, b), half, WALL_HALF_M, yaw, sill)
+
+
+def _house_with_rooms(rng, placer: _Placer, s: Settlement, cx, cy, hl, hw, yaw, towards) -> None:
+    """A house one can go into: outer walls with a door on the street and windows, a partition with a
+    doorway when it is long enough for two rooms, and a roof over all of it (the lintel of every opening).
+    Its footprint is reserved already."""
+    u = rng.uniform
+    c, si = math.cos(yaw), math.sin(yaw)
+    nxv, nyv = towards
+    t = WALL_HALF_M
+
+    def at(a, b):  # a along the street, b away from it
+        return cx + c * a + nxv * b, cy + si * a + nyv * b
+
+    def window(a_lo, a_hi):
+        return (u(a_lo + 1.5, a_hi - 1.5), 0.5 * u(1.4, 2.2), WINDOW_SILL_M)
+
+    # the street side: a door, and a window beside it when there is room
+    door = (u(-hl + 2.5, hl - 2.5), 0.5 * DOOR_WIDTH_M, 0.0)
+    front = [door]
+    if hl >= 6.0:
+        w = window(-hl, door[0] - door[1] - 0.5) if door[0] > 0 else window(door[0] + door[1] + 0.5, hl)
+        if abs(w[0] - door[0]) > w[1] + door[1] + 0.5 and abs(w[0]) + w[1] < hl - 1.0:
+            front.append(w)
+    _wall_with_openings(placer, at, -hl, hl, -(hw - t), yaw, ROOM_HEIGHT_M, front)
+    _wall_with_openings(placer, at, -hl, hl, hw - t, yaw, ROOM_HEIGHT_M, [window(-hl, hl)])  # the back
+
+    def at_side(a, b):  # the side walls run away from the street: swap the axes
+        return at(b, a)
+
+    for side in (-1.0, 1.0):
+        openings = [window(-hw, hw)] if hw >= 3.5 and rng.random() < 0.7 else []
+        _wall_with_openings(placer, at_side, -hw + 2 * t, hw - 2 * t, side * (hl - t), yaw + 0.5 * math.pi,
+                            ROOM_HEIGHT_M, openings)
+    split = u(-0.3, 0.3) * hl
+    if hl >= 6.0 and abs(split - door[0]) > door[1] + 1.5:  # two rooms: a partition across (clear of the door)
+        gap = (u(-hw + 2.0, hw - 2.0), 0.5 * DOOR_WIDTH_M, 0.0)
+        _wall_with_openings(placer, at_side, -hw + 2 * t, hw - 2 * t, split, yaw + 0.5 * math.pi, ROOM_HEIGHT_M, [gap])
+    placer.add_roof(cx, cy, hl, hw, yaw, ROOF_UNDERSIDE_M, ROOM_HEIGHT_M)
+    s.buildings += 1
+    s.houses_with_rooms.append((cx, cy, hl, hw, yaw, at(door[0], -hw), at(door[0], -hw + 2.0)))
 
 
 def _bridge_railings(placer: _Placer, plan: SettledPlan, ravine_y, xs) -> None:

@@ -99,7 +99,7 @@ def _map_grids(arena_map: ArenaMap) -> tuple:
     in a pocket the other side cannot reach (a hilltop ringed by cliffs)."""
     grids = _MAP_GRIDS.get(arena_map)
     if grids is None:
-        tops, levels = build_pyramid(arena_map.top)
+        tops, levels = build_pyramid(arena_map.top, arena_map.ceiling)
         # (left writeable: numba compiles read-only arrays as another type; nothing writes them)
         grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4), ~reachable(arena_map))
         _MAP_GRIDS[arena_map] = grids
@@ -174,7 +174,7 @@ class ArenaCore:
         p[P_FOV], p[P_VFOV] = math.radians(c.view_fov_deg), math.radians(c.depth_vfov_deg)
         p[P_VIEW_RANGE], p[P_DEPTH_RANGE], p[P_LIDAR_RANGE] = c.view_range, c.depth_range, c.lidar_range
         p[P_MAP_W], p[P_MAP_H] = m.width, m.height
-        p[P_MAX_TOP] = float(m.top.max())
+        p[P_MAX_TOP] = float(max(m.top.max(), m.ceiling[1].max()))
         p[P_AIR_TIME] = 2.0 * cb.jump_speed / cb.gravity
         ns = c.nsrl
         p[P_NAVMESH], p[P_RULES] = float(ns.navmesh), float(ns.shooting_rules)
@@ -256,7 +256,7 @@ class ArenaCore:
         self.reward_terms[:] = 0.0
         self.n_shots[:] = 0
         self._start_search(region)
-        perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
+        perceive_kernel(st, self.world, self.params, self.map.top, self.map.ceiling, self.cell_size, self.track)
         self._observe()
 
     def _spawn_pair(self, rng: np.random.Generator, region: int, spawn_distance):
@@ -293,7 +293,7 @@ class ArenaCore:
             for k in range(3):  # standing, no lean: the parts stand on the feet's axis whatever the yaw
                 parts[k] = tx, ty, tz + PARTS[ST_STAND, k, 0], tz + PARTS[ST_STAND, k, 1], PARTS[ST_STAND, k, 2]
             for k in range(3):
-                if part_in_sight(m.top, cs, ex, ey, eye, parts, k):
+                if part_in_sight(m.top, m.ceiling, cs, ex, ey, eye, parts, k):
                     return False
         return True
 
@@ -319,7 +319,7 @@ class ArenaCore:
         st[:, S_AIM_PREV] = -1.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
         st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
-        perceive_kernel(st, self.world, self.params, self.map.top, self.cell_size, self.track)
+        perceive_kernel(st, self.world, self.params, self.map.top, self.map.ceiling, self.cell_size, self.track)
         self._observe()
 
     def step(self, actions: np.ndarray) -> None:
@@ -328,14 +328,14 @@ class ArenaCore:
         st, m, cs = self.state, self.map, self.cell_size
         if self.navmesh is not None:
             self._navmesh_decisions(actions)
-        died = step_kernel(st, self.world, actions, self.params, m.top, m.ground, m.blocked, cs, rand,
+        died = step_kernel(st, self.world, actions, self.params, m.top, m.ceiling, m.ground, m.blocked, cs, rand,
                            self.shots, self.n_shots, self.jitter, self.nav_path)
         if self._search_key is not None:
             self._mark_visited()
         if self.intel_ping_s > 0:
             self._intel_ping()
         self.prev_action[:] = actions
-        perceive_kernel(st, self.world, self.params, m.top, cs, self.track)
+        perceive_kernel(st, self.world, self.params, m.top, m.ceiling, cs, self.track)
         self._observe()
         self.terminated = bool(died)
         self.truncated = not died and self.world[W_STEP] >= self.config.max_steps
@@ -448,9 +448,9 @@ class ArenaCore:
 
     def _observe(self) -> None:
         m = self.map
-        sense_kernel(self.state, self.params, self.tops, self.levels, m.kind, m.top, m.ground, m.blocked,
+        sense_kernel(self.state, self.params, self.tops, self.levels, m.ceiling, m.kind, m.top, m.ground, m.blocked,
                      self.cell_size, self.depth, self.lidar, self.lidar_kind, self.lidar_dist_height, self.column_dirs)
-        observe_kernel(self.state, self.world, self.params, m.top, m.ground, m.blocked, self.obstacle_height_2m,
+        observe_kernel(self.state, self.world, self.params, m.top, m.ceiling, m.ground, m.blocked, self.obstacle_height_2m,
                        self.ground_2m, self.cell_size, self.track, self.prev_action, self.regions, self.basic,
                        self.opponent, self.env, self.masks, self.config.max_steps, self.lidar_kind,
                        self.lidar_dist_height, self.nav_path)

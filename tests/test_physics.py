@@ -109,7 +109,7 @@ def test_the_same_target_standing_behind_the_low_cover_is_visible_and_hittable()
     # the legs' top (0.9 m, as high as the wall but further off) shows over it to an eye looking down: the
     # legs are visible by their rim, and their middle is not
     assert env.core.state[0, sim.S_PART_VIS0 + sim.PART_LEGS] == 1.0
-    assert not sim.line_of_sight(env.arena_map.top, 0.5, *sim.eye_position(env.core.state, 0), 50.0, 40.0, 0.45)
+    assert not sim.line_of_sight(env.arena_map.top, env.arena_map.ceiling, 0.5, *sim.eye_position(env.core.state, 0), 50.0, 40.0, 0.45)
     _, _, terms, _, infos = step(env, act(fire=1))
     assert infos["player_0"]["hits"][sim.PART_HEAD] == 1
     assert terms["player_0"]  # a head shot kills

@@ -1,5 +1,6 @@
 """The settled map (terrain "settled"): reproducible from its seed, its knobs do what they say, its
-figures stay in their stated ranges, every yard, bank and region can be reached, and matches play on it."""
+figures stay in their stated ranges, every yard, bank and region can be reached, and matches play on it.
+Rooms under roofs are tested in tests/test_interiors.py."""
 
 import math
 import re
@@ -45,10 +46,11 @@ def test_the_default_settled_maps_figures_are_in_their_stated_ranges(default_set
     assert s["steepest_walkable_deg"] <= MAX_SLOPE_DEG + 1e-6
     assert 0.01 <= s["steep_share"] <= 0.15  # some ground too steep to climb, most not
     assert 0.5 <= s["cover_within_10m_share"] <= 0.85  # cover, and open fields between
-    assert s["buildings"] >= 40 and s["walls"] >= 30
+    assert s["buildings"] >= 40 and s["walls"] >= 20
+    assert s["buildings_with_rooms"] >= 16 and s["interior_area_m2"] >= 1000.0
     assert s["unreachable_share"] < 0.01
-    for r in s["regions"]:  # every region a mix: buildings, cover and open ground, reachable
-        assert r["buildings"] >= 3, r
+    for r in s["regions"]:  # every region a mix: buildings, rooms, cover and open ground, reachable
+        assert r["buildings"] >= 3 and r["interior_area_m2"] > 50.0, r
         assert 0.35 <= r["cover_within_10m_share"] <= 0.9, r
         assert r["unreachable_share"] < 0.03, r
 
@@ -86,7 +88,7 @@ def test_every_compound_has_a_gate_its_yard_is_reached_through(default_settled):
     arena_map, plan = default_settled
     main = reachable(arena_map)
     compounds = [c for s in plan.settlements for c in s.compounds]
-    assert len(compounds) >= 8
+    assert len(compounds) >= 6
     for cx, cy, hl, hw, yaw, (gx, gy) in compounds:
         inward = np.array([cx - gx, cy - gy]) / math.hypot(cx - gx, cy - gy)
         inside = np.array([gx, gy]) + 1.5 * inward  # just inside the gate

@@ -34,7 +34,7 @@ def test_spawn_pairs_never_see_each_other_at_reset(default_env, region):
             sim.body_parts(st, b, parts)
             ex, ey, ez = sim.eye_position(st, a)
             for k in range(3):
-                assert not sim.line_of_sight(env.arena_map.top, 0.5, ex, ey, ez, parts[k, 0], parts[k, 1],
+                assert not sim.line_of_sight(env.arena_map.top, env.arena_map.ceiling, 0.5, ex, ey, ez, parts[k, 0], parts[k, 1],
                                              0.5 * (parts[k, 2] + parts[k, 3]))
         assert all(o["opponent"][0] == 0.0 for o in obs.values())
 
@@ -82,7 +82,7 @@ def exposed_points(env, a):
     sim.body_parts(st, 1 - a, parts)
     eye = sim.eye_position(st, a)
     return [(k, p) for k in range(3) for p in surface_points(parts[k], eye)
-            if sim.line_of_sight(env.arena_map.top, env.arena_map.cell_size, *eye, *p)]
+            if sim.line_of_sight(env.arena_map.top, env.arena_map.ceiling, env.arena_map.cell_size, *eye, *p)]
 
 
 def test_no_surface_point_of_either_body_is_in_sight_at_spawn_over_2000_resets():
