@@ -19,6 +19,7 @@ from envs.arena_map import (KIND_BUILDING, KIND_WALL, MAX_SLOPE_DEG, NUM_REGIONS
 COVER_HEIGHT_M = 0.9  # an obstacle at least this tall hides a crouched body
 COVER_REACH_M = 10.0
 _COVER_CELL_M = 2.0  # the grid the "within 10 m of cover" share is counted on
+ROOM_ROOF_M = 4.0  # a roof whose underside is lower than this over the ground is a room's; higher, a canopy
 
 
 @njit(cache=True)
@@ -69,6 +70,12 @@ def reachable(arena_map: ArenaMap) -> np.ndarray:
     return labels == int(np.argmax(sizes[1:]) + 1)
 
 
+def room_roofs(arena_map: ArenaMap) -> np.ndarray:
+    """Cells under a roof low enough to be a room's (its underside within ROOM_ROOF_M of the ground); higher
+    roofs are the woods' canopy."""
+    return arena_map.ceiling[0] - arena_map.ground < ROOM_ROOF_M
+
+
 def _cover_near(arena_map: ArenaMap) -> np.ndarray:
     """Per cell: an obstacle at least COVER_HEIGHT_M tall stands within COVER_REACH_M (counted on a 2 m
     grid, so within about a metre)."""
@@ -107,10 +114,11 @@ def map_stats(arena_map: ArenaMap) -> dict:
     building_cells = m.kind == KIND_BUILDING
     building_labels = np.zeros(building_cells.shape, np.int64)
     _label(building_cells, building_labels)
-    roofed = m.ceiling[0] < np.inf
+    roofed = room_roofs(m)
     roof_labels = np.zeros(roofed.shape, np.int64)
     n_roofed = len(_label(roofed, roof_labels)) - 1
     indoors = roofed & walk
+    canopy = (m.ceiling[0] < np.inf) & ~roofed
     out = {
         "size_m": [m.width, m.height],
         "relief_m": float(m.ground.max() - m.ground.min()),
@@ -123,7 +131,8 @@ def map_stats(arena_map: ArenaMap) -> dict:
         "buildings_with_rooms": int(n_roofed),
         "walls": int((kinds == KIND_WALL).sum()),
         "obstacles": int(len(kinds)),
-        "interior_area_m2": float(indoors.sum() * cs * cs),  # walkable ground under a roof
+        "interior_area_m2": float(indoors.sum() * cs * cs),  # walkable ground under a room's roof
+        "canopy_area_m2": float(canopy.sum() * cs * cs),
         "unreachable_share": float((walk & ~main).sum() / max(walk.sum(), 1)),
         "regions": [],
     }
@@ -158,7 +167,8 @@ def format_stats(stats: dict) -> str:
         f"walkable {100 * stats['walkable_share']:.1f}%, of it within 10 m of cover "
         f"{100 * stats['cover_within_10m_share']:.1f}%, cut off from the rest {100 * stats['unreachable_share']:.2f}%",
         f"{stats['obstacles']} obstacles: {stats['buildings']} buildings ({stats['buildings_with_rooms']} with "
-        f"rooms under a roof), {stats['walls']} walls; interior area {stats['interior_area_m2']:,.0f} m2",
+        f"rooms under a roof), {stats['walls']} walls; interior area {stats['interior_area_m2']:,.0f} m2, "
+        f"under canopy {stats['canopy_area_m2']:,.0f} m2",
         "region  relief  walkable  near cover  buildings  indoors  cut off",
     ]
     for r in stats["regions"]:
@@ -193,8 +203,10 @@ def draw_map(arena_map: ArenaMap, path, plan=None, title: str | None = None) -> 
     rgb[steep] = rgb[steep] * 0.55 + np.array([0.45, 0.35, 0.3]) * 0.45
     from envs.render import ROOM_COLOUR
 
-    rooms = m.ceiling[0] < np.inf
+    rooms = room_roofs(m)
     rgb[rooms] = ROOM_COLOUR / 255.0
+    canopy = (m.ceiling[0] < np.inf) & ~rooms
+    rgb[canopy] = rgb[canopy] * 0.5 + np.array([0.1, 0.35, 0.12]) * 0.5
     kind = m.kind.astype(int)
     solid = kind > 0
     rgb[solid] = KIND_COLOURS[kind[solid]] / 255.0
@@ -223,6 +235,8 @@ def draw_map(arena_map: ArenaMap, path, plan=None, title: str | None = None) -> 
     handles += [Patch(color=KIND_COLOURS[k] / 255.0, label=OBSTACLE_KINDS[k - 1].replace("_", " ")) for k in present]
     if rooms.any():
         handles.append(Patch(color=ROOM_COLOUR / 255.0, label="floor under a roof (rooms)"))
+    if canopy.any():
+        handles.append(Patch(color=tuple(base * 0.5 + np.array([0.1, 0.35, 0.12]) * 0.5), label="under the woods' canopy"))
     handles.append(Patch(color=tuple(base * 0.55 + np.array([0.45, 0.35, 0.3]) * 0.45), label=f"steeper than {MAX_SLOPE_DEG:g} deg"))
     handles.append(plt.Line2D([], [], color="k", lw=0.5, alpha=0.5, label="5 m contours"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=6, fontsize=9, frameon=False)

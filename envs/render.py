@@ -47,8 +47,10 @@ def map_picture(m: ArenaMap, scale: float) -> np.ndarray:
     img[..., 0] = (150 + 40 * g).astype(np.uint8)
     img[..., 1] = (175 + 40 * g).astype(np.uint8)
     img[..., 2] = (120 + 30 * g).astype(np.uint8)
-    indoors = m.ceiling[0][np.ix_(ys, xs)] < np.inf
-    img[indoors] = ROOM_COLOUR
+    under = m.ceiling[0][np.ix_(ys, xs)] - ground
+    img[under < 4.0] = ROOM_COLOUR  # a room's roof (map_stats.ROOM_ROOF_M); higher ones are canopy
+    canopy = (under >= 4.0) & np.isfinite(under)
+    img[canopy] = (img[canopy] * 0.6 + np.array([25, 90, 30]) * 0.4).astype(np.uint8)
     solid = kind > 0
     img[solid] = KIND_COLOURS[kind[solid]]
     return img

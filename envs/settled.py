@@ -719,7 +719,8 @@ def _fields(rng, placer: _Placer, plan: SettledPlan, width, height, counts) -> N
 
 
 def _woods(rng, placer: _Placer, plan: SettledPlan, width, height, amount: float) -> None:
-    """Woods of close-set trees, and single trees in the open."""
+    """Woods of close-set trees under a canopy (a roof over each crown, from 4.5-6 m up: it hides from
+    above, not at eye level), and single trees in the open."""
     u = rng.uniform
     area = width * height / (am.DEFAULT_WIDTH * am.DEFAULT_HEIGHT)
     for _ in range(int(round(10 * area * amount))):
@@ -729,8 +730,10 @@ def _woods(rng, placer: _Placer, plan: SettledPlan, width, height, amount: float
         plan.woods.append((wx, wy, wr))
         for _ in range(int(wr * wr * math.pi / 20.0)):
             r, a = wr * math.sqrt(u(0.0, 1.0)), u(0.0, 2.0 * math.pi)
-            placer.place(KIND_TREE, wx + r * math.cos(a), wy + r * math.sin(a), u(0.25, 0.55), 0.0, 0.0,
-                         u(8.0, 16.0))
+            x, y, tall = wx + r * math.cos(a), wy + r * math.sin(a), u(8.0, 16.0)
+            if placer.place(KIND_TREE, x, y, u(0.25, 0.55), 0.0, 0.0, tall):
+                crown = u(2.0, 3.2)
+                placer.add_roof(x, y, crown, crown, u(0.0, 0.5 * math.pi), u(4.5, 6.0), tall)
     for _ in range(int(round(260 * area * amount))):
         placer.place(KIND_TREE, u(0.0, width), u(0.0, height), u(0.25, 0.5), 0.0, 0.0, u(6.0, 12.0))
 

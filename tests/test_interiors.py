@@ -207,3 +207,18 @@ def test_a_version_1_file_with_roofs_or_a_version_2_file_without_is_refused(tmp_
     np.savez(tmp_path / "v2.npz", **{k: v for k, v in fields.items() if k != "roofs"})
     with pytest.raises(MapFileError, match="'roofs' is missing"):
         load_map(tmp_path / "v2.npz")
+
+
+def test_a_canopy_hides_from_above_but_not_at_eye_level():
+    ground = np.zeros((80, 120), np.float32)
+    trunk = [box("tree", 30.0, 20.0, 0.4, 0.4, 12.0)]
+    crown = [[30.0, 20.0, 3.0, 3.0, 0.3, 5.0, 12.0]]
+    m = ArenaMap.from_arrays(60.0, 40.0, 0.5, ground, np.array(trunk, np.float32), roofs=np.array(crown, np.float32))
+    under = (31.5, 21.5, 1.0)  # beside the trunk, under the crown
+    assert sight(m, (10.0, 21.5, 1.6), under)  # at eye level, under the canopy
+    assert not sight(m, (31.5, 21.5, 40.0), under)  # from above
+    assert not sight(m, (36.0, 21.5, 40.0), under)  # from a tower beside it
+    from envs.map_stats import map_stats
+
+    stats = map_stats(m)
+    assert stats["canopy_area_m2"] > 20.0 and stats["interior_area_m2"] == 0.0
