@@ -222,3 +222,26 @@ def test_a_canopy_hides_from_above_but_not_at_eye_level():
 
     stats = map_stats(m)
     assert stats["canopy_area_m2"] > 20.0 and stats["interior_area_m2"] == 0.0
+
+
+def test_bodies_inside_houses_never_end_a_step_in_a_wall_or_the_roof(settled):
+    from envs.actions import random_legal_actions
+
+    arena_map, plan = settled
+    env = parallel_env(arena_map=arena_map, max_steps=10_000)
+    env.reset(seed=1)
+    core = env.core
+    rng = np.random.default_rng(5)
+    houses = [h for s in plan.settlements for h in s.houses_with_rooms][:6]
+    parts = np.empty((3, 5))
+    cs = arena_map.cell_size
+    for cx, cy, hl, hw, yaw, door, (x, y) in houses:
+        core.place(0, x, y, yaw=rng.uniform(-math.pi, math.pi))
+        for _ in range(80):
+            core.step(random_legal_actions(rng, core.masks))
+            if core.terminated:
+                break
+            ix, iy = int(core.state[0, sim.S_X] / cs), int(core.state[0, sim.S_Y] / cs)
+            assert not arena_map.blocked[iy, ix]
+            sim.body_parts(core.state, 0, parts)
+            assert parts[sim.PART_HEAD, 3] < arena_map.ceiling[0, iy, ix]  # the head stays under the roof
