@@ -18,7 +18,8 @@ walk: rows are filled bottom-up as the walk passes the heights they look at.
 Roofs (``ceiling[0]`` the underside, ``ceiling[1]`` the top of the slab over a cell; +inf and -inf where
 there is none) are a second solid a ray may pass below or above: level 0 of the pyramid holds the columns
 alone, the coarser levels the taller of the columns and the roofs, so that every walk looks at a roofed
-cell on the 0.5 m grid.
+cell on the 0.5 m grid. A map without roofs passes ``NO_ROOFS`` (one cell), and the walks skip the roof
+grid: such a map costs what it cost before roofs.
 
 Shots and lines of sight use the plain walk of the 0.5 m grid.
 """
@@ -37,6 +38,9 @@ PYRAMID_LEVELS = 7
 DEPTH_NEAR_M = 12.0
 _FAR = 1.0e30
 ROOF_KIND = 1  # what the lidar reports for a roof's edge: a building
+# The ceiling a map without roofs hands the kernels: one cell, so that their walks skip the roof grid.
+NO_ROOFS = np.array([np.inf, -np.inf], np.float32).reshape(2, 1, 1)
+NO_ROOFS.setflags(write=False)  # read-only, like a map's grids: one compiled type
 # A walk that steps down a level at distance t picks the child cell holding
 # the point at t + _NUDGE: the one the ray enters when t lies on a border.
 _NUDGE = 1.0e-6
@@ -104,12 +108,13 @@ def segment_hit(top, ceiling, cs, x0, y0, z0, x1, y1, z1):
     """Fraction in [0, 1] of the segment p0 -> p1 at which it first enters a
     solid column or a roof, or 2.0 when the segment is clear."""
     ny, nx = top.shape
+    roofs = ceiling.shape[1] > 1  # a map without roofs passes NO_ROOFS: the walk reads no roof grid
     ddx, ddy = x1 - x0, y1 - y0
     length = math.sqrt(ddx * ddx + ddy * ddy)
     if length < 1e-9:
         ix, iy = int(x0 / cs), int(y0 / cs)
         if 0 <= ix < nx and 0 <= iy < ny and (top[iy, ix] > min(z0, z1) or (
-                ceiling[0, iy, ix] < max(z0, z1) and ceiling[1, iy, ix] > min(z0, z1))):
+                roofs and ceiling[0, iy, ix] < max(z0, z1) and ceiling[1, iy, ix] > min(z0, z1))):
             return 0.0
         return 2.0
     dx, dy = ddx / length, ddy / length
@@ -123,7 +128,7 @@ def segment_hit(top, ceiling, cs, x0, y0, z0, x1, y1, z1):
         h = top[iy, ix]
         z_in = z0 + slope * t
         z_out = z0 + slope * t_next
-        lo = ceiling[0, iy, ix]
+        lo = ceiling[0, iy, ix] if roofs else math.inf
         roof = _FAR if lo == math.inf else _roof_entry(lo, ceiling[1, iy, ix], z_in, z_out, t, t_next, z0, slope)
         if h > min(z_in, z_out):
             # into the column's side, or descending onto its top inside the cell
@@ -202,7 +207,7 @@ def _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r):
     return r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # not inlined: it keeps the hot loops of depth_column small on maps without roofs
 def _roof_rows(eye, tan_rows, lo, hi, t, t_next, r, roof_d):
     """Rows 0..r (the open ones) that meet a roof slab [lo, hi] over a base cell crossed from t to t_next:
     the horizontal distance of the first meeting into ``roof_d`` (cells come nearest first, so a row's
@@ -249,7 +254,9 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
     that go on (under the roof, out of a door), so its meetings are kept per
     row in ``roof_d`` (scratch, one per row) and the nearer of the two is taken.
     """
-    roofed = False
+    roofs = ceiling.shape[1] > 1  # a map without roofs passes NO_ROOFS
+    if roofs:
+        roof_d[:] = _FAR
     r = tan_rows.shape[0] - 1  # the lowest row not yet filled
     highest = max(max_top, opp_top)  # no row that climbs above this meets anything more
     opp_pending = opp_d >= 0.0
@@ -271,10 +278,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             break
         h = tops[iy * nx + ix]
         t_next = min(t_x, t_y, depth_range)
-        if ceiling[0, iy, ix] < math.inf:
-            if not roofed:
-                roofed = True
-                roof_d[:] = _FAR
+        if roofs and ceiling[0, iy, ix] < math.inf:
             _roof_rows(eye, tan_rows, ceiling[0, iy, ix], ceiling[1, iy, ix], t, t_next, r, roof_d)
         if opp_pending and opp_d <= t_next:
             opp_pending = False
@@ -300,10 +304,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             iy = _child(iy, cs, y + dy * (t + _NUDGE))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             continue
-        if level == 0 and ceiling[0, iy, ix] < math.inf:
-            if not roofed:
-                roofed = True
-                roof_d[:] = _FAR
+        if roofs and level == 0 and ceiling[0, iy, ix] < math.inf:
             _roof_rows(eye, tan_rows, ceiling[0, iy, ix], ceiling[1, iy, ix], t, t_next, r, roof_d)
         if opp_pending and opp_d <= t_next:
             opp_pending = False
@@ -322,7 +323,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
     while r >= 0:
         out[r, col] = depth_range
         r -= 1
-    if roofed:
+    if roofs:
         for row in range(tan_rows.shape[0]):
             if roof_d[row] < _FAR:
                 out[row, col] = min(out[row, col], roof_d[row] * inv_cos_rows[row])
@@ -335,6 +336,7 @@ def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, op
     its body is crossed at ``opp_d`` before anything else) and -2 for nothing
     within range."""
     top_level = PYRAMID_LEVELS - 1
+    roofs = ceiling.shape[1] > 1  # a map without roofs passes NO_ROOFS
     inv_dx, inv_dy = _inverse(dx), _inverse(dy)
     step_x, step_y = (1 if inv_dx > 0.0 else -1), (1 if inv_dy > 0.0 else -1)
     last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
@@ -350,7 +352,7 @@ def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, op
         if 0.0 <= opp_d <= t:
             return opp_d, -1, 0.0
         h = tops[base + iy * nx + ix]
-        if level == 0 and ceiling[0, iy, ix] <= z <= ceiling[1, iy, ix]:
+        if roofs and level == 0 and ceiling[0, iy, ix] <= z <= ceiling[1, iy, ix]:
             return t, ROOF_KIND, ceiling[1, iy, ix]
         if h > z:
             if level == 0:

@@ -35,7 +35,7 @@ from envs.config import ArenaConfig
 from envs.layout import *  # noqa: F403 (re-exported: the state layout is every kernel's vocabulary)
 from envs.navmesh import MAX_PATH_CORNERS, Navmesh
 from envs.map_stats import reachable
-from envs.raycast import build_pyramid, line_of_sight  # noqa: F401 (line_of_sight re-exported)
+from envs.raycast import NO_ROOFS, build_pyramid, line_of_sight  # noqa: F401 (line_of_sight re-exported)
 # the kernel modules' names that the core and the rest of the project use as sim.<name>
 from envs.body import (BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fits, body_parts, eye_position, ground_at,
                        part_in_sight, part_point, ray_body)
@@ -115,6 +115,8 @@ class ArenaCore:
         cs = arena_map.cell_size
         self.cell_size = cs
         self.tops, self.levels, self.obstacle_height_2m, self.ground_2m, self._no_spawn = _map_grids(arena_map)
+        # the roof grid, or for a map without roofs the one-cell NO_ROOFS that lets the walks skip it
+        self.ceiling = arena_map.ceiling if len(arena_map.roofs) else NO_ROOFS
         self.regions = spawn_regions(arena_map.width, arena_map.height)
         self.params = self._params(config, arena_map)
         self.base_reward_weights = np.array([getattr(config.rewards, n) for n in REWARD_TERMS], dtype=np.float64)
@@ -256,7 +258,7 @@ class ArenaCore:
         self.reward_terms[:] = 0.0
         self.n_shots[:] = 0
         self._start_search(region)
-        perceive_kernel(st, self.world, self.params, self.map.top, self.map.ceiling, self.cell_size, self.track)
+        perceive_kernel(st, self.world, self.params, self.map.top, self.ceiling, self.cell_size, self.track)
         self._observe()
 
     def _spawn_pair(self, rng: np.random.Generator, region: int, spawn_distance):
@@ -293,7 +295,7 @@ class ArenaCore:
             for k in range(3):  # standing, no lean: the parts stand on the feet's axis whatever the yaw
                 parts[k] = tx, ty, tz + PARTS[ST_STAND, k, 0], tz + PARTS[ST_STAND, k, 1], PARTS[ST_STAND, k, 2]
             for k in range(3):
-                if part_in_sight(m.top, m.ceiling, cs, ex, ey, eye, parts, k):
+                if part_in_sight(m.top, self.ceiling, cs, ex, ey, eye, parts, k):
                     return False
         return True
 
@@ -319,7 +321,7 @@ class ArenaCore:
         st[:, S_AIM_PREV] = -1.0
         st[:, S_DIST_PREV] = math.hypot(st[1, S_X] - st[0, S_X], st[1, S_Y] - st[0, S_Y])
         st[:, S_PREV_X], st[:, S_PREV_Y] = st[:, S_X], st[:, S_Y]
-        perceive_kernel(st, self.world, self.params, self.map.top, self.map.ceiling, self.cell_size, self.track)
+        perceive_kernel(st, self.world, self.params, self.map.top, self.ceiling, self.cell_size, self.track)
         self._observe()
 
     def step(self, actions: np.ndarray) -> None:
@@ -328,14 +330,14 @@ class ArenaCore:
         st, m, cs = self.state, self.map, self.cell_size
         if self.navmesh is not None:
             self._navmesh_decisions(actions)
-        died = step_kernel(st, self.world, actions, self.params, m.top, m.ceiling, m.ground, m.blocked, cs, rand,
+        died = step_kernel(st, self.world, actions, self.params, m.top, self.ceiling, m.ground, m.blocked, cs, rand,
                            self.shots, self.n_shots, self.jitter, self.nav_path)
         if self._search_key is not None:
             self._mark_visited()
         if self.intel_ping_s > 0:
             self._intel_ping()
         self.prev_action[:] = actions
-        perceive_kernel(st, self.world, self.params, m.top, m.ceiling, cs, self.track)
+        perceive_kernel(st, self.world, self.params, m.top, self.ceiling, cs, self.track)
         self._observe()
         self.terminated = bool(died)
         self.truncated = not died and self.world[W_STEP] >= self.config.max_steps
@@ -448,9 +450,9 @@ class ArenaCore:
 
     def _observe(self) -> None:
         m = self.map
-        sense_kernel(self.state, self.params, self.tops, self.levels, m.ceiling, m.kind, m.top, m.ground, m.blocked,
+        sense_kernel(self.state, self.params, self.tops, self.levels, self.ceiling, m.kind, m.top, m.ground, m.blocked,
                      self.cell_size, self.depth, self.lidar, self.lidar_kind, self.lidar_dist_height, self.column_dirs)
-        observe_kernel(self.state, self.world, self.params, m.top, m.ceiling, m.ground, m.blocked, self.obstacle_height_2m,
+        observe_kernel(self.state, self.world, self.params, m.top, self.ceiling, m.ground, m.blocked, self.obstacle_height_2m,
                        self.ground_2m, self.cell_size, self.track, self.prev_action, self.regions, self.basic,
                        self.opponent, self.env, self.masks, self.config.max_steps, self.lidar_kind,
                        self.lidar_dist_height, self.nav_path)
