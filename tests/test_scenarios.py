@@ -166,7 +166,7 @@ def test_range_episodes_put_the_player_at_the_centre_facing_the_target_from_both
 
 
 def test_terrain_must_be_known_and_not_given_with_a_map_file():
-    with pytest.raises(ValueError, match="terrain='hilly', expected 'generated' or 'flat'"):
+    with pytest.raises(ValueError, match="terrain='hilly', expected 'generated' or 'settled' or 'flat'"):
         make_config(terrain="hilly")
     with pytest.raises(ValueError, match="terrain"):
         make_config(terrain="flat", map_file="some.npz")

@@ -51,7 +51,8 @@ def test_a_ray_run_on_a_local_cluster_records_its_matches_and_stops_the_cluster(
     pytest.importorskip("ray", reason="collector=ray needs Ray: pip install -e '.[ray]'")
     run_dir = tmp_path / "run"
     before = _raylets()
-    code, output = _run("+experiment=selfplay", "scale=smoke", "collector=ray", "collector.workers=2",
+    # the small arena: what is tested is the Ray backend, not the map (the paper's map doubled the time)
+    code, output = _run("+experiment=selfplay", "scale=smoke", "env=small", "collector=ray", "collector.workers=2",
                         "collector.ray_num_cpus=2", f"hydra.run.dir={run_dir}")
     assert code == 0, output[-3000:]
     assert "Started a local Ray instance" in output
