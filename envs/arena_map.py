@@ -296,6 +296,17 @@ def _float_array(source: str, name: str, value: Any) -> np.ndarray:
     return a
 
 
+def _row_check(source: str, field: str, rows: np.ndarray, columns: tuple[str, ...]):
+    """``bad_rows(mask, problem, col)``: a MapFileError naming the first row where ``mask`` holds, its column
+    and what was expected there."""
+    def bad_rows(mask: np.ndarray, problem: str, col: int) -> None:
+        if mask.any():
+            i = int(np.flatnonzero(mask)[0])
+            raise MapFileError(source, field, f"row {i} column {columns[col]!r} is {rows[i, col]!r}, "
+                                              f"expected {problem}")
+    return bad_rows
+
+
 def _validated(source: str, fields: dict[str, Any]) -> dict[str, Any]:
     """The fields, checked and normalised (float32, C order), or MapFileError. ``roofs`` comes back as
     an (N, 7) array, empty for a version-1 map."""
@@ -339,11 +350,7 @@ def _validated(source: str, fields: dict[str, Any]) -> dict[str, Any]:
     obstacles = np.ascontiguousarray(obstacles, dtype=np.float32)
     o = obstacles.astype(np.float64)
 
-    def bad_rows(mask: np.ndarray, problem: str, col: int) -> None:
-        if mask.any():
-            i = int(np.flatnonzero(mask)[0])
-            raise MapFileError(source, "obstacles", f"row {i} column {OBSTACLE_COLUMNS[col]!r} is "
-                                                    f"{obstacles[i, col]!r}, expected {problem}")
+    bad_rows = _row_check(source, "obstacles", obstacles, OBSTACLE_COLUMNS)
 
     for col in range(o.shape[1]):
         bad_rows(~np.isfinite(o[:, col]), "a finite number", col)
@@ -372,11 +379,7 @@ def _validated_roofs(source: str, value: Any, width: float, height: float) -> np
     roofs = np.ascontiguousarray(roofs, dtype=np.float32)
     r = roofs.astype(np.float64)
 
-    def bad_rows(mask: np.ndarray, problem: str, col: int) -> None:
-        if mask.any():
-            i = int(np.flatnonzero(mask)[0])
-            raise MapFileError(source, "roofs", f"row {i} column {ROOF_COLUMNS[col]!r} is {roofs[i, col]!r}, "
-                                                f"expected {problem}")
+    bad_rows = _row_check(source, "roofs", roofs, ROOF_COLUMNS)
 
     for col in range(r.shape[1]):
         bad_rows(~np.isfinite(r[:, col]), "a finite number", col)

@@ -36,6 +36,7 @@ from envs import arena_map as am
 from envs.config import MAX_MAP_KNOB
 from envs.arena_map import (KIND_BUILDING, KIND_CRATE, KIND_FENCE, KIND_LOW_WALL, KIND_ROCK, KIND_TREE, KIND_WALL,
                             MAX_SLOPE_DEG, ArenaMap, _Placer, spawn_regions)
+from envs.navmesh import _heap_pop, _heap_push  # the navmesh's binary heap, for the roads' walk
 
 # Named knobs (each multiplies its part of the map; 0 leaves it out), in [0, MAX_MAP_KNOB].
 KNOBS = ("settlements", "woods", "relief")
@@ -431,31 +432,17 @@ def _dijkstra(height, closed, cell, max_grade, sy, sx, gy, gx, came):
     cap = ny * nx * 16 + 16
     heap_k = np.empty(cap)
     heap_v = np.empty(cap, np.int64)
-    size = 0
     cost[sy, sx] = 0.0
-    heap_k[0], heap_v[0], size = 0.0, sy * nx + sx, 1
+    size = _heap_push(heap_k, heap_v, 0, 0.0, sy * nx + sx)
     while size > 0:
-        k, v = heap_k[0], heap_v[0]
-        size -= 1
-        heap_k[0], heap_v[0] = heap_k[size], heap_v[size]
-        i = 0
-        while True:  # sift down
-            l, r, m = 2 * i + 1, 2 * i + 2, i
-            if l < size and heap_k[l] < heap_k[m]:
-                m = l
-            if r < size and heap_k[r] < heap_k[m]:
-                m = r
-            if m == i:
-                break
-            heap_k[i], heap_k[m] = heap_k[m], heap_k[i]
-            heap_v[i], heap_v[m] = heap_v[m], heap_v[i]
-            i = m
+        v, size = _heap_pop(heap_k, heap_v, size)
         y, x = v // nx, v % nx
         if done[y, x]:
-            continue
+            continue  # an older, costlier entry of a cell already settled
         done[y, x] = True
         if y == gy and x == gx:
             return True
+        k = cost[y, x]  # a cell's first pop carries its lowest cost
         for step in range(16):
             dy, dx = _MOVES[step, 0], _MOVES[step, 1]
             yy, xx = y + dy, x + dx
@@ -469,16 +456,7 @@ def _dijkstra(height, closed, cell, max_grade, sy, sx, gy, gx, came):
             if c < cost[yy, xx] and size < cap:
                 cost[yy, xx] = c
                 came[yy, xx] = y * nx + x
-                j = size
-                size += 1
-                heap_k[j], heap_v[j] = c, yy * nx + xx
-                while j > 0:  # sift up
-                    p = (j - 1) // 2
-                    if heap_k[p] <= heap_k[j]:
-                        break
-                    heap_k[p], heap_k[j] = heap_k[j], heap_k[p]
-                    heap_v[p], heap_v[j] = heap_v[j], heap_v[p]
-                    j = p
+                size = _heap_push(heap_k, heap_v, size, c, yy * nx + xx)
     return False
 
 
