@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from envs.arena_map import (KIND_BUILDING, KIND_WALL, MAX_SLOPE_DEG, NUM_REGIONS, ArenaMap, _steep,
+from envs.arena_map import (KIND_BUILDING, KIND_WALL, MAX_SLOPE_DEG, NUM_REGIONS, ArenaMap, _shift_or, _steep,
                             spawn_regions)
 
 COVER_HEIGHT_M = 0.9  # an obstacle at least this tall hides a crouched body
@@ -92,9 +92,7 @@ def _cover_near(arena_map: ArenaMap) -> np.ndarray:
         for dx in range(-r, r + 1):
             if (dx * dx + dy * dy) * _COVER_CELL_M ** 2 > COVER_REACH_M ** 2 or (dx == 0 and dy == 0):
                 continue
-            ys, yd = slice(max(dy, 0), cy + min(dy, 0)), slice(max(-dy, 0), cy + min(-dy, 0))
-            xs, xd = slice(max(dx, 0), cx + min(dx, 0)), slice(max(-dx, 0), cx + min(-dx, 0))
-            near[yd, xd] |= coarse[ys, xs]
+            _shift_or(near, coarse, dy, dx)
     return np.repeat(np.repeat(near, k, axis=0), k, axis=1)[:ny, :nx]
 
 
