@@ -3,7 +3,7 @@
 A decision is one agent's step (observation in, nine heads, value and new
 LSTM state out). Both sides run one thread on the same random observations,
 sampling with Gumbel noise: onnxruntime on the file ``league.export`` writes,
-torch on ``models.export.ExportedPolicy`` (the same step, eager, no grad) and
+torch on ``models.policy.PolicyStep`` (the same step, eager, no grad) and
 on the TorchRL actor (``policy.actor``, as ``policy:`` players and the
 collectors run it). Goal: under 0.5 ms per decision at batch 1, and
 onnxruntime faster than torch at both sizes.
@@ -27,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from league.onnx_player import OnnxPolicy  # noqa: E402
 from models.config import load_model_config  # noqa: E402
-from models.export import INPUTS, NOISE_SHAPE, ExportedPolicy, export_onnx  # noqa: E402
+from models.export import INPUTS, NOISE_SHAPE, export_onnx  # noqa: E402
+from models.policy import PolicyStep  # noqa: E402
 from models.fake_data import fake_batch  # noqa: E402
 from models.policy import PolicyKeys, build_policy  # noqa: E402
 
@@ -52,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     keys = PolicyKeys.for_group(None)
     policy = build_policy(config, keys)
     policy.networks.eval().requires_grad_(False)
-    module = ExportedPolicy(policy.networks)
+    module = PolicyStep(policy.networks)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "policy.onnx"
         export_onnx(policy.networks, config, path)
@@ -78,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
                     policy.actor(td.select(*td.keys(True, True)))
 
             rates = {"onnxruntime": _rate(ort_step, batch, args.seconds),
-                     "torch (ExportedPolicy)": _rate(torch_step, batch, args.seconds),
+                     "torch (PolicyStep)": _rate(torch_step, batch, args.seconds),
                      "torch (TorchRL actor)": _rate(actor_step, batch, args.seconds)}
             for name, rate in rates.items():
                 per = f" ({1e3 / rate:.3f} ms)" if batch == 1 else ""

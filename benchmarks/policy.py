@@ -1,7 +1,10 @@
 """Speed of the policy on CPU, one thread.
 
-Inference: one collector step (the actor in sequential mode, no grad) over a
-batch of agent observations. Training: ``ClipPPOLoss`` forward + backward
+Inference: one collector step over a batch of agent observations, no grad,
+actions sampled: the acting step that collectors and players run
+(``Policy.acting()``: action, log-prob, value, next LSTM state) and, for
+comparison, TorchRL's ``ProbabilisticActor`` that the loss uses (action and
+log-prob only). Training: ``ClipPPOLoss`` forward + backward
 (actor teacher-forced log-prob and entropy, value; the LSTM in recurrent mode)
 over a batch of sequences. Both count agent-steps per second.
 
@@ -18,6 +21,7 @@ import time
 from pathlib import Path
 
 import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -39,12 +43,12 @@ def _rate(step, samples: int, seconds: float) -> float:
     return done * samples / (time.perf_counter() - start)
 
 
-def inference_rate(policy: Policy, envs: int, seconds: float) -> float:
-    td = fake_batch(policy.keys, (envs,), policy.config.lstm_size)
+def inference_rate(module, policy: Policy, envs: int, seconds: float) -> float:
+    td = fake_batch(policy.keys, (envs,), policy.config.lstm_size).exclude(policy.keys.agent(policy.keys.action))
 
     def step():
-        with torch.no_grad():
-            policy.actor(td.select(*td.keys(True, True)))  # a fresh tensordict, as a collector step gives
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            module(td.select(*td.keys(True, True)))  # a fresh tensordict, as a collector step gives
 
     return _rate(step, envs * _agents(policy), seconds)
 
@@ -84,8 +88,11 @@ def main() -> None:
     agents = _agents(policy)
     n_params = sum(p.numel() for p in policy.networks.parameters())
     print(f"model {args.model}: {n_params:,} parameters, 1 thread")
-    rate = inference_rate(policy, args.envs, args.seconds)
-    print(f"inference: {rate:,.0f} samples/s  (batch {args.envs * agents} = {args.envs} envs x {agents} agents, one step)")
+    batch = f"batch {args.envs * agents} = {args.envs} envs x {agents} agents, one step"
+    rate = inference_rate(policy.acting(), policy, args.envs, args.seconds)
+    print(f"inference: {rate:,.0f} samples/s  (the acting step, Policy.acting(); {batch})")
+    rate = inference_rate(policy.actor, policy, args.envs, args.seconds)
+    print(f"           {rate:,.0f} samples/s  (TorchRL's ProbabilisticActor, the loss's actor, same batch)")
     rate = training_rate(policy, args.sequences, args.steps, args.seconds)
     print(f"training:  {rate:,.0f} samples/s  (ClipPPOLoss forward+backward, {args.sequences} x {agents} "
           f"sequences of {args.steps} steps)")

@@ -80,9 +80,9 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
     import numpy as np
 
     from league.onnx_player import OnnxPolicy
-    from models.export import INPUTS, ExportedPolicy, NOISE_SHAPE
+    from models.export import INPUTS, NOISE_SHAPE
     from models.fake_data import fake_batch
-    from models.policy import PolicyKeys
+    from models.policy import PolicyKeys, PolicyStep
 
     generator = torch.Generator().manual_seed(0)
     td = fake_batch(PolicyKeys.for_group(None), (batch,), config.lstm_size, generator)
@@ -91,7 +91,7 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
     inputs["c"] = torch.randn(batch, config.lstm_size, generator=generator) * 0.5
     inputs["noise"] = -torch.log(-torch.log(torch.rand(batch, *NOISE_SHAPE, generator=generator).clamp(1e-9, 1 - 1e-9)))
     with torch.no_grad():
-        expected = ExportedPolicy(networks)(*(inputs[name] for name in INPUTS))
+        expected = PolicyStep(networks)(*(inputs[name] for name in INPUTS))
     got = OnnxPolicy(path).run({k: v.numpy() for k, v in inputs.items()}, inputs["h"].numpy(), inputs["c"].numpy(),
                                inputs["noise"].numpy())
     if not np.array_equal(got[0], expected[0].numpy()):

@@ -116,6 +116,7 @@ class FrozenPolicy:
         self.keys = PolicyKeys.for_group(None)
         with torch.random.fork_rng(devices=[]):  # building draws initial weights: the caller's stream is kept
             self.policy = build_policy(model, self.keys)
+        self.acting = self.policy.acting()
         self.policy.networks.requires_grad_(False)
         self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
         self._stamp: tuple[int, int] | None = None
@@ -149,7 +150,7 @@ class FrozenPolicy:
         td.set(keys.cell, cell)
         with torch.random.fork_rng(devices=[]), set_exploration_type(self.exploration):
             torch.set_rng_state(self.rng_state)
-            self.policy.actor(td)
+            self.acting(td)
             self.rng_state = torch.get_rng_state()
         return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
 

@@ -1,10 +1,12 @@
 """The policy as one plain-tensor module, for ONNX export (``docs/export.md``).
 
-:class:`ExportedPolicy` wraps the trained :class:`models.policy.PolicyNetworks`
+:class:`models.policy.PolicyStep` wraps the trained :class:`models.policy.PolicyNetworks`
 (the same encoder, LSTM weights, heads, rule table and value head, no copies)
 and runs one decision step on plain tensors, with no tensordict, no TorchRL
 and no Python-side randomness, so that ``torch.onnx.export`` traces the whole
-step, the auto-regressive chain of the nine heads included, into one graph:
+step, the auto-regressive chain of the nine heads included, into one graph
+(the collectors and the evaluation run the same step, so what is exported is
+what was measured):
 
     inputs   basic [B,124]  opponent [B,99]  env [B,301]  depth [B,40,80]  lidar [B,144,3]
              head_masks [B,58] (0/1 float)  h [B,L]  c [B,L]  noise [B,9,17] (standard Gumbel samples)
@@ -35,10 +37,11 @@ from dataclasses import asdict
 import torch
 from torch import nn
 
-from envs.spaces import (BASIC, DEPTH_SHAPE, ENV, HEAD_OFFSETS, HEAD_SIZES, HEADS, LIDAR_CHANNELS, LIDAR_SHAPE,
-                         MASK_SIZE, NUM_HEADS, OPPONENT)
+from envs.spaces import (BASIC, DEPTH_SHAPE, ENV, HEAD_OFFSETS, HEADS, LIDAR_CHANNELS, LIDAR_SHAPE, MASK_SIZE,
+                         NUM_HEADS, OPPONENT)
 from models.config import ModelConfig
-from models.heads import MAX_HEAD, _masked_log_softmax
+from models.heads import MAX_HEAD
+from models.policy import PolicyStep
 
 FORMAT = "arena-league-policy"
 FORMAT_VERSION = 1
@@ -59,53 +62,6 @@ def input_shapes(lstm_size: int) -> dict[str, tuple[int, ...]]:
 def output_shapes(lstm_size: int) -> dict[str, tuple[int, ...]]:
     return {"action": (NUM_HEADS,), "log_prob": (NUM_HEADS,), "value": (), "h_out": (lstm_size,),
             "c_out": (lstm_size,)}
-
-
-def _fallback(legal: torch.Tensor, env: torch.Tensor) -> torch.Tensor:
-    """``models.heads._with_fallback`` (every value valid) in logical ops: onnxruntime has no bool ``Where``."""
-    some = legal.any(-1, keepdim=True)
-    legal = (legal & some) | (env & ~some)
-    return legal | ~legal.any(-1, keepdim=True)
-
-
-class ExportedPolicy(nn.Module):
-    """One decision step of the policy over plain tensors (see the module doc); shares ``networks``' modules."""
-
-    def __init__(self, networks: nn.Module):
-        super().__init__()
-        self.encoder = networks.encoder
-        self.core = networks.core
-        self.heads = networks.heads
-        self.value_head = networks.value_head
-
-    def forward(self, basic, opponent, env, depth, lidar, head_masks, h, c, noise):
-        features = self.encoder(basic, opponent, env, depth, lidar)
-        core = self.core
-        gates = nn.functional.linear(features, core.weight_ih, core.bias) + nn.functional.linear(h, core.weight_hh)
-        h_out, c_out = core._cell(gates, c)
-        action, log_prob = self.decode(self.heads(h_out), head_masks > 0.5, noise)
-        value = self.value_head(h_out).squeeze(-1)
-        return action, log_prob, value, h_out, c_out
-
-    def decode(self, x: torch.Tensor, env_masks: torch.Tensor, noise: torch.Tensor):
-        """``AutoregressiveHeads.decode`` with the choice made by Gumbel-max over ``noise``."""
-        heads = self.heads
-        before = torch.zeros_like(x)
-        forbidden = torch.zeros_like(env_masks)
-        floor = torch.finfo(x.dtype).min
-        values, log_probs = [], []
-        for h, (o, n) in enumerate(zip(HEAD_OFFSETS, HEAD_SIZES)):
-            env = env_masks[:, o:o + n]
-            legal = _fallback(env & ~forbidden[:, o:o + n], env)
-            logp = _masked_log_softmax(heads.head_logits(h, x + before), legal)
-            # the mask applies after the noise too: no noise, however large, picks a masked value
-            value = torch.where(legal, logp + noise[:, h, :n], floor).argmax(-1)
-            values.append(value)
-            log_probs.append(logp.gather(-1, value.unsqueeze(-1)).squeeze(-1))
-            if h + 1 < NUM_HEADS:
-                before = before + heads.embedding(value + o)
-                forbidden = forbidden | heads.forbid[value + o]
-        return torch.stack(values, -1), torch.stack(log_probs, -1)
 
 
 def example_inputs(lstm_size: int, batch: int = 2) -> tuple[torch.Tensor, ...]:
@@ -165,7 +121,7 @@ def export_onnx(networks: nn.Module, config: ModelConfig, path: str | os.PathLik
     """Write ``networks`` as an ONNX file at ``path`` (checked by ``onnx.checker``); returns the ModelProto."""
     import onnx
 
-    module = ExportedPolicy(networks).eval()
+    module = PolicyStep(networks).eval()
     dynamic = {name: {0: "batch"} for name in (*INPUTS, *OUTPUTS)}
     with torch.no_grad(), warnings.catch_warnings():
         # the TorchScript exporter is deprecated in favour of the dynamo one, but it traces the loop over the

@@ -84,6 +84,7 @@ class AutoregressiveHeads(nn.Module):
         self.register_buffer("valid", pad_index < MASK_SIZE, persistent=False)
         forbid = torch.from_numpy(forbid_matrix()) if action_rules else torch.zeros(MASK_SIZE, MASK_SIZE, dtype=torch.bool)
         self.register_buffer("forbid", forbid, persistent=False)
+        self.register_buffer("allow", ~forbid, persistent=False)  # decode's row per chosen value
 
     def forward(self, core: torch.Tensor) -> torch.Tensor:
         return self.torso(core)
@@ -116,26 +117,51 @@ class AutoregressiveHeads(nn.Module):
         legal = _with_fallback(env & ~self._pad(self.forbid[flat].any(-2)), env, self.valid)
         return _masked_log_softmax(logits, legal), legal
 
-    def decode(self, features: torch.Tensor, env_masks: torch.Tensor, greedy: bool):
-        """Choose the heads one by one: the action ``[*, NUM_HEADS]`` and its per-head log-probs."""
-        before = torch.zeros_like(features)
-        forbidden = torch.zeros_like(env_masks)
+    def decode(self, features: torch.Tensor, env_masks: torch.Tensor, noise: torch.Tensor | None = None):
+        """Choose the heads one by one: the action ``[*, NUM_HEADS]`` and its per-head log-probs.
+
+        Head ``h`` takes ``argmax(log_prob_h + noise[..., h, :size_h])`` over its legal values: Gumbel-max,
+        so standard Gumbel ``noise`` (:func:`gumbel_noise`) samples from the policy and ``None`` (or zeros)
+        decodes greedily. A masked value is never taken, however large the noise. The same code is the
+        exported policy's (``models/export.py``): plain operators that trace to ONNX, and as few of them as
+        the chain allows, since a collector step runs it once per head on a small batch, where each
+        operator's fixed cost is most of the time.
+        """
+        lead = features.shape[:-1]
+        x = features.reshape(-1, features.shape[-1])
+        env = self._pad(env_masks.reshape(-1, MASK_SIZE))  # [N, NUM_HEADS, MAX_HEAD]
+        # the fallback of a head whose env mask is empty: every value (logical ops: ONNX has no bool Where)
+        env_or_all = env | ~env.any(-1, keepdim=True)
+        allowed = torch.ones_like(env_masks.reshape(-1, MASK_SIZE))  # no value chosen yet forbids anything
+        if noise is not None:
+            noise = noise.reshape(-1, NUM_HEADS, MAX_HEAD)
+        floor = torch.finfo(x.dtype).min
         values, log_probs = [], []
         for h, (o, n) in enumerate(zip(HEAD_OFFSETS, HEAD_SIZES)):
-            env = env_masks[..., o:o + n]
-            legal = _with_fallback(env & ~forbidden[..., o:o + n], env, torch.ones_like(env))
-            logp = _masked_log_softmax(self.head_logits(h, features + before), legal)
-            if greedy:
-                value = logp.argmax(-1)
-            else:
-                probs = logp.detach().exp().reshape(-1, n)
-                value = torch.multinomial(probs, 1).reshape(logp.shape[:-1])
+            legal = env[:, h, :n] & allowed[:, o:o + n]
+            # the rules give way where they leave nothing, then the env mask where it is empty
+            legal = legal | (env_or_all[:, h, :n] & ~legal.any(-1, keepdim=True))
+            hidden = torch.relu(torch.addmm(self.b1[h], x, self.w1[h]))
+            logits = torch.addmm(self.b2[h, :n], hidden, self.w2[h, :, :n])
+            logp = torch.log_softmax(torch.where(legal, logits, floor), dim=-1)
+            score = logp if noise is None else torch.where(legal, logp + noise[:, h, :n], floor)
+            value = score.argmax(-1, keepdim=True)
             values.append(value)
-            log_probs.append(logp.gather(-1, value.unsqueeze(-1)).squeeze(-1))
+            log_probs.append(logp.gather(-1, value))
             if h + 1 < NUM_HEADS:
-                before = before + self.embedding(value + o)
-                forbidden = forbidden | self.forbid[value + o]
-        return torch.stack(values, -1), torch.stack(log_probs, -1)
+                flat = value.squeeze(-1) + o
+                x = x + self.embedding.weight[flat]
+                allowed = allowed & self.allow[flat]
+        return (torch.cat(values, -1).reshape(*lead, NUM_HEADS),
+                torch.cat(log_probs, -1).reshape(*lead, NUM_HEADS))
+
+
+def gumbel_noise(shape: torch.Size | tuple[int, ...], generator: torch.Generator | None = None) -> torch.Tensor:
+    """Standard Gumbel samples ``[*shape, NUM_HEADS, MAX_HEAD]`` for :meth:`AutoregressiveHeads.decode`.
+
+    ``-log(-log(u))`` with ``u`` kept off 0, so every sample is finite (from about -3.8 to 16.6)."""
+    u = torch.rand(*shape, NUM_HEADS, MAX_HEAD, generator=generator)
+    return u.clamp_(min=1e-20).log_().neg_().log_().neg_()
 
 
 class AutoregressiveMaskedHeads(D.Distribution):
@@ -180,17 +206,18 @@ class AutoregressiveMaskedHeads(D.Distribution):
 
     def sample_and_log_prob(self, sample_shape=torch.Size()):
         """A sampled action and its log-prob, from the sampling pass itself."""
-        value, log_probs = self.heads.decode(*self._expanded(sample_shape), greedy=False)
+        features, masks = self._expanded(sample_shape)
+        value, log_probs = self.heads.decode(features, masks, gumbel_noise(features.shape[:-1]))
         return value, log_probs.sum(-1)
 
     def sample(self, sample_shape=torch.Size()) -> torch.Tensor:
         with torch.no_grad():
-            return self.heads.decode(*self._expanded(sample_shape), greedy=False)[0]
+            return self.sample_and_log_prob(sample_shape)[0]
 
     @property
     def mode(self) -> torch.Tensor:
         with torch.no_grad():
-            return self.heads.decode(self.features, self.env_masks, greedy=True)[0]
+            return self.heads.decode(self.features, self.env_masks)[0]
 
     @property
     def deterministic_sample(self) -> torch.Tensor:

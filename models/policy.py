@@ -38,6 +38,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from tensordict.utils import NestedKey
 from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
@@ -46,7 +47,7 @@ from envs.spaces import HEAD_NAMES, OBSERVATION_KEYS
 from models.config import ModelConfig
 from models.core import RecurrentCore
 from models.encoders import ObservationEncoder
-from models.heads import AutoregressiveHeads, AutoregressiveMaskedHeads, normalized_entropy
+from models.heads import AutoregressiveHeads, AutoregressiveMaskedHeads, gumbel_noise, normalized_entropy
 
 # The observation parts the encoders read, in ObservationEncoder.forward's order.
 ENCODED_PARTS = ("basic", "opponent", "env", "depth", "lidar")
@@ -94,6 +95,10 @@ class PolicyKeys:
         """A per-agent key, e.g. ``("player", "action")``."""
         return _nest(self.group, name)
 
+    def next_agent(self, name: str) -> NestedKey:
+        """A per-agent key of the next step, e.g. ``("next", "player", "recurrent_state_h")``."""
+        return ("next", *self.group, name)
+
     def observation_part(self, part: str) -> NestedKey:
         return _nest((*self.group, *self.observation), part)
 
@@ -137,10 +142,18 @@ class Policy:
     keys: PolicyKeys
     config: ModelConfig
 
-    def sampling_actor(self) -> ProbabilisticActor:
-        """The actor for collection: the same modules, but it never reads a stored action, so a
-        step's leftover action costs no teacher-forced pass."""
-        return _actor(self.actor.module[0], self.networks, self.keys, teacher_forced=False)
+    def acting(self) -> TensorDictModule:
+        """One decision step for collectors and players: the action, its log-prob, the value and the next
+        LSTM state, in one :class:`ActingStep` (the same numbers as ``actor`` + ``value_head``, with a
+        fraction of the calls); it never reads a stored action."""
+        k = self.keys
+        return TensorDictModule(
+            ActingStep(self.networks),
+            in_keys=[*(k.observation_part(p) for p in (*ENCODED_PARTS, MASKS_PART)), k.agent(k.hidden),
+                     k.agent(k.cell), k.is_init],
+            out_keys=[k.agent(k.action), k.agent(k.log_prob), k.agent(k.value), k.next_agent(k.hidden),
+                      k.next_agent(k.cell)],
+        )
 
     def make_tensordict_primer(self):
         """The ``TensorDictPrimer`` that adds the LSTM state to the env (append with ``InitTracker``)."""
@@ -230,13 +243,63 @@ class HeadEntropyPPOLoss(ClipPPOLoss):
         return out
 
 
-def _actor(module: TensorDictSequential, networks: PolicyNetworks, keys: PolicyKeys,
-           teacher_forced: bool) -> ProbabilisticActor:
-    """The heads' distribution over ``module``'s features; ``teacher_forced``: it also reads a stored
-    ``action`` (the loss scores it), else it only samples (collection: no teacher-forced pass)."""
-    in_keys = {"features": keys.agent(keys.head_input), "head_masks": keys.observation_part(MASKS_PART)}
-    if teacher_forced:
-        in_keys["action"] = keys.agent(keys.action)
+class PolicyStep(nn.Module):
+    """One decision step of the policy on plain tensors, sharing ``networks``' modules (no copies).
+
+    ``forward(basic, opponent, env, depth, lidar, head_masks, h, c, noise)`` ->
+    ``(action, log_prob, value, h_out, c_out)``: the LSTM one step from ``(h, c)``, the nine heads
+    decoded by Gumbel-max over ``noise`` (standard Gumbel samples ``[*, NUM_HEADS, MAX_HEAD]``; ``None``
+    or zeros: greedy), ``log_prob`` per head. Any leading dims. ONNX export traces this module
+    (``models/export.py``); :class:`ActingStep` runs it in collection and evaluation.
+    """
+
+    def __init__(self, networks: PolicyNetworks):
+        super().__init__()
+        self.encoder = networks.encoder
+        self.core = networks.core
+        self.heads = networks.heads
+        self.value_head = networks.value_head
+
+    def forward(self, basic, opponent, env, depth, lidar, head_masks, h, c, noise=None):
+        features = self.encoder(basic, opponent, env, depth, lidar)
+        core = self.core
+        gates = nn.functional.linear(features, core.weight_ih, core.bias) + nn.functional.linear(h, core.weight_hh)
+        h_out, c_out = core._cell(gates, c)
+        action, log_prob = self.heads.decode(self.heads(h_out), head_masks > 0.5, noise)
+        value = self.value_head(h_out).squeeze(-1)
+        return action, log_prob, value, h_out, c_out
+
+
+class ActingStep(nn.Module):
+    """:class:`PolicyStep` as a collector acts: the LSTM state zeroed where ``is_init`` (a match starts),
+    actions sampled under ``ExplorationType.RANDOM`` (what TorchRL's collectors set) and greedy under any
+    other exploration type or none (as ``ProbabilisticActor``'s default), the heads' log-probs summed.
+
+    Why not ``actor`` + ``value_head``: the same numbers, but TorchRL's probabilistic actor and the
+    tensordict plumbing between five modules cost more than the network itself at a collector's batch
+    of a few dozen agents (``benchmarks/policy.py``, "acting step").
+    """
+
+    def __init__(self, networks: PolicyNetworks):
+        super().__init__()
+        self.step = PolicyStep(networks)
+
+    def forward(self, basic, opponent, env, depth, lidar, head_masks, h, c, is_init):
+        keep = ~is_init.bool()  # at the root ([*batch, 1]) or per agent: broadcast over the group and state
+        while keep.ndim < h.ndim:
+            keep = keep.unsqueeze(-1)
+        h, c = torch.where(keep, h, 0.0), torch.where(keep, c, 0.0)
+        noise = gumbel_noise(h.shape[:-1]) if exploration_type() == ExplorationType.RANDOM else None
+        action, log_prob, value, h_out, c_out = self.step(basic, opponent, env, depth, lidar, head_masks, h, c,
+                                                          noise)
+        return action, log_prob.sum(-1), value.unsqueeze(-1), h_out, c_out
+
+
+def _actor(module: TensorDictSequential, networks: PolicyNetworks, keys: PolicyKeys) -> ProbabilisticActor:
+    """The heads' distribution over ``module``'s features; it reads a stored ``action`` where there is one
+    (the loss scores it)."""
+    in_keys = {"features": keys.agent(keys.head_input), "head_masks": keys.observation_part(MASKS_PART),
+               "action": keys.agent(keys.action)}
     return ProbabilisticActor(
         module,
         in_keys=in_keys,
@@ -260,7 +323,7 @@ def build_policy(cfg: ModelConfig | None = None, keys: PolicyKeys | None = None)
     )
     trunk = TensorDictSequential(encoder, networks.core)
     torso = TensorDictModule(networks.heads, in_keys=[keys.agent(keys.core)], out_keys=[keys.agent(keys.head_input)])
-    actor = _actor(TensorDictSequential(trunk, torso), networks, keys, teacher_forced=True)
+    actor = _actor(TensorDictSequential(trunk, torso), networks, keys)
     value_head = ValueOperator(networks.value_head, in_keys=[keys.agent(keys.core)], out_keys=[keys.agent(keys.value)])
     value = TensorDictSequential(trunk, value_head)
     return Policy(networks=networks, trunk=trunk, actor=actor, value=value, value_head=value_head, keys=keys,

@@ -29,9 +29,9 @@ from league.players import make_player_factory  # noqa: E402
 from league.train.checkpoints import save_checkpoint  # noqa: E402
 from league.train.config import TrainConfig  # noqa: E402
 from models.config import load_model_config  # noqa: E402
-from models.export import INPUTS, NOISE_SHAPE, OPSET, ExportedPolicy, export_onnx  # noqa: E402
+from models.export import INPUTS, NOISE_SHAPE, OPSET, export_onnx  # noqa: E402
 from models.fake_data import fake_batch, random_head_masks  # noqa: E402
-from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy  # noqa: E402
+from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, PolicyStep, build_policy  # noqa: E402
 from models.rules import forbid_matrix  # noqa: E402
 from models.snapshots import save_policy_weights  # noqa: E402
 
@@ -96,7 +96,7 @@ def recorded(small, arena):
     """1,000 steps of real matches, both agents played by the torch module with Gumbel noise: per step the
     observations, noise, whether a match starts, and torch's outputs."""
     policy, _, _ = small
-    module = ExportedPolicy(policy.networks)
+    module = PolicyStep(policy.networks)
     rng = np.random.default_rng(1)
     size = policy.config.lstm_size
     steps, seed, obs, starts = [], 0, None, 0
@@ -121,7 +121,7 @@ def test_onnxruntime_gives_torchs_actions_log_probs_values_and_state_on_recorded
     _, _, path = small
     session = OnnxPolicy(path)
     for greedy in (False, True):
-        module = ExportedPolicy(small[0].networks)
+        module = PolicyStep(small[0].networks)
         for t, step in enumerate(recorded):
             if step["start"]:
                 h = c = hc = cc = np.zeros_like(step["h"])
@@ -137,7 +137,7 @@ def test_the_exported_step_is_the_torchrl_policys_step(small, recorded):
     """Greedy: the actor's DETERMINISTIC action, log-prob, next state and value; sampled: the actor's
     teacher-forced log-prob of each head of the sampled action."""
     policy, _, _ = small
-    module = ExportedPolicy(policy.networks)
+    module = PolicyStep(policy.networks)
     keys = policy.keys
     for t, step in enumerate(recorded[:400]):
         if step["start"]:
@@ -167,7 +167,7 @@ def test_the_default_sizes_export_and_agree_over_a_batch_of_64_carrying_the_stat
     policy = _policy("default")
     path = tmp_path / "default.onnx"
     export_onnx(policy.networks, policy.config, path)
-    session, module = OnnxPolicy(path), ExportedPolicy(policy.networks)
+    session, module = OnnxPolicy(path), PolicyStep(policy.networks)
     gen, rng = torch.Generator().manual_seed(3), np.random.default_rng(3)
     h = c = hc = cc = np.zeros((64, policy.config.lstm_size), np.float32)
     for t in range(20):
@@ -285,7 +285,7 @@ def test_a_run_directory_exports_its_newest_checkpoint_with_its_own_sizes_and_ra
     td = fake_batch(FLAT, (4,), 16, torch.Generator().manual_seed(0))
     obs = {name: td.get(("observation", name)).float().numpy() for name in INPUTS[:6]}
     zero, noise = np.zeros((4, 16), np.float32), np.zeros((4, *NOISE_SHAPE), np.float32)
-    _assert_same(session.run(obs, zero, zero, noise), _torch_step(ExportedPolicy(new.networks), obs, zero, zero, noise),
+    _assert_same(session.run(obs, zero, zero, noise), _torch_step(PolicyStep(new.networks), obs, zero, zero, noise),
                  "newest checkpoint")
 
 

@@ -168,9 +168,27 @@ def test_teacher_forced_log_prob_equals_the_sampling_pass(small):
     assert per_head.shape == (4_000, NUM_HEADS)
     torch.testing.assert_close(dist.log_prob(action.clone()), sampled_lp, rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(per_head.sum(-1), sampled_lp, rtol=1e-5, atol=1e-5)
-    _, decoded_per_head = heads.decode(heads(features), masks.bool(), greedy=True)
+    _, decoded_per_head = heads.decode(heads(features), masks.bool())
     greedy = dist.mode
     torch.testing.assert_close(dist.head_log_prob(greedy), decoded_per_head, rtol=1e-5, atol=1e-5)
+
+
+def test_sampled_values_follow_each_heads_probabilities(small):
+    """Gumbel-max sampling draws each head's value with the probability its log-softmax gives."""
+    n = 20_000
+    heads, features = _heads_and_inputs(small, 1)
+    masks = random_head_masks((1,), generator=torch.Generator().manual_seed(5)).bool()
+    with torch.no_grad():
+        action = AutoregressiveMaskedHeads(heads(features).expand(n, -1), masks.expand(n, -1), heads).sample()
+        # the first head has no earlier value: one distribution for every draw
+        logp, _ = heads.teacher_forced(heads(features), masks, action[:1])
+    first = HEAD_OFFSETS.index(0)
+    expected = logp[0, first, :HEAD_SIZES[first]].exp()
+    seen = torch.bincount(action[:, first], minlength=HEAD_SIZES[first]).double() / n
+    assert expected.min() < 0.9  # a head with a real choice
+    torch.testing.assert_close(seen, expected.double(), atol=0.015, rtol=0)
+    for h, size in enumerate(HEAD_SIZES):  # and every value any head takes is one it may take
+        assert int(action[:, h].max()) < size
 
 
 def test_an_earlier_heads_value_changes_a_later_heads_distribution(small):

@@ -236,21 +236,34 @@ def test_training_batches_carry_the_depth_image_in_half_precision(small):
     assert depth.dtype == torch.float16 and env.observation_spec["player", "observation", "depth"].dtype == torch.float16
 
 
-def test_the_sampling_actor_never_scores_a_stored_action(small, monkeypatch):
-    """Collection leaves the last step's action in the tensordict: sampling must not teacher-force it."""
+def test_the_acting_step_gives_the_actors_and_the_value_heads_numbers_and_never_scores_a_stored_action(
+        small, monkeypatch):
+    """Collection and evaluation run ``Policy.acting()``, one plain-tensor step: it must act as the TorchRL
+    actor + value head that the loss scores (greedy action, log-prob, value, next LSTM state), zero the state
+    where a match starts, and never teacher-force the action a collector leaves in the tensordict."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from models.fake_data import fake_batch
 
     policy = build_policy(small)
-    td = fake_batch(policy.keys, (3,), small.lstm_size)
-    with torch.no_grad():
-        policy.actor(td)  # the step's action, as a collector leaves it
-    calls = []
-    original = policy.networks.heads.teacher_forced
-    monkeypatch.setattr(policy.networks.heads, "teacher_forced", lambda *a: calls.append(1) or original(*a))
+    td = fake_batch(policy.keys, (5,), small.lstm_size)
+    td.set("is_init", torch.tensor([[True], [False], [False], [True], [False]]))
+    k = policy.keys
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        reference = policy.actor(td.clone().exclude(k.agent(k.action)))
+        value = policy.value(td.clone()).get(k.agent(k.value))
+        calls = []
+        original = policy.networks.heads.teacher_forced
+        monkeypatch.setattr(policy.networks.heads, "teacher_forced", lambda *a: calls.append(1) or original(*a))
+        acted = policy.acting()(td.clone())
+    assert not calls
+    assert torch.equal(acted.get(k.agent(k.action)), reference.get(k.agent(k.action)))
+    for key in (k.agent(k.log_prob), ("next", *k.agent(k.hidden)), ("next", *k.agent(k.cell))):
+        torch.testing.assert_close(acted.get(key), reference.get(key), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(acted.get(k.agent(k.value)), value, rtol=1e-5, atol=1e-5)
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # as collectors sample
-        policy.sampling_actor()(td.clone())
-        assert not calls
-        policy.actor(td.clone())
-    assert calls  # the loss's actor does score it
+        draws = [policy.acting()(td.clone()) for _ in range(4)]
+        scored = [policy.actor.get_dist(d.clone()).log_prob(d.get(k.agent(k.action))) for d in draws]
+    assert len({tuple(d.get(k.agent(k.action)).flatten().tolist()) for d in draws}) > 1  # it samples
+    for d, log_prob in zip(draws, scored):  # and stores the log-prob the loss will score the action with
+        torch.testing.assert_close(d.get(k.agent(k.log_prob)), log_prob, rtol=1e-5, atol=1e-5)

@@ -14,7 +14,7 @@ import functools
 import multiprocessing
 import os
 
-from tensordict.nn import TensorDictSequential
+from tensordict.nn import TensorDictModule
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 from torchrl.weight_update import SharedMemWeightSyncScheme
@@ -36,15 +36,13 @@ def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: 
     return TransformedEnv(env, Compose(InitTracker(), primer))
 
 
-def acting_policy(policy: Policy) -> TensorDictSequential:
-    """Actor + value head; writes the action, its log-prob, the value and the next LSTM state only."""
-    k = policy.keys
-    out = [k.agent(k.action), k.agent(k.log_prob), k.agent(k.value),
-           ("next", *k.agent(k.hidden)), ("next", *k.agent(k.cell))]
-    return TensorDictSequential(policy.sampling_actor(), policy.value_head, selected_out_keys=out)
+def acting_policy(policy: Policy) -> TensorDictModule:
+    """The collectors' policy (``Policy.acting``): writes the action, its log-prob, the value and the next
+    LSTM state only."""
+    return policy.acting()
 
 
-def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
+def make_collector(config: TrainConfig, actor: TensorDictModule, seed: int):
     """The TorchRL collector of ``config.collector``: endless, ``frames_per_batch`` frames per batch.
 
     ``actor`` (an :func:`acting_policy`) must live on the CPU. With
@@ -74,7 +72,7 @@ def make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int):
         raise
 
 
-def _make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int,
+def _make_collector(config: TrainConfig, actor: TensorDictModule, seed: int,
                     scheme: SharedMemWeightSyncScheme):
     c = config.collector
     make_env = functools.partial(make_match_env, config.env, c.lanes, config.league, config.model)
@@ -97,7 +95,7 @@ def _make_collector(config: TrainConfig, actor: TensorDictSequential, seed: int,
     return collector
 
 
-def _ray_collector(config: TrainConfig, make_env, actor: TensorDictSequential, sync: bool, seed: int):
+def _ray_collector(config: TrainConfig, make_env, actor: TensorDictModule, sync: bool, seed: int):
     """TorchRL's ``RayCollector``: one Ray actor per worker, each a ``Collector`` over ``lanes`` matches.
 
     The env factory and the acting policy travel to the actors pickled; the
