@@ -15,6 +15,10 @@ from models.config import LIDAR_STRIDE, ModelConfig
 
 # Depth image: the first convolution cuts the image into 4x4 patches (a cheap
 # downsampling of the 40 x 80 image to 10 x 20); later ones are 3x3, stride 2.
+# The patch convolution runs as a linear layer over the patches (the same
+# weights): on one CPU thread oneDNN's weight gradient of a stride-4, one-channel
+# convolution took half of a PPO update, the matrix product a fifth of that
+# (``benchmarks/policy.py``, training).
 DEPTH_PATCH = 4
 DEPTH_KERNEL = 3
 # Lidar ring: kernel 5 (12.5 degrees at 144 rays), circular padding so that
@@ -40,6 +44,7 @@ class DepthEncoder(nn.Module):
         super().__init__()
         layers: list[nn.Module] = []
         rows, cols = DEPTH_SHAPE
+        assert rows % DEPTH_PATCH == 0 and cols % DEPTH_PATCH == 0, "the patches tile the depth image"
         in_channels = 1
         for i, out_channels in enumerate(channels):
             kernel, stride, padding = (DEPTH_PATCH, DEPTH_PATCH, 0) if i == 0 else (DEPTH_KERNEL, 2, 1)
@@ -51,7 +56,13 @@ class DepthEncoder(nn.Module):
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
         lead = depth.shape[:-2]
-        x = self.convs(depth.reshape(-1, 1, *DEPTH_SHAPE).float())  # training batches carry it in float16
+        rows, cols = DEPTH_SHAPE
+        x = depth.reshape(-1, rows // DEPTH_PATCH, DEPTH_PATCH, cols // DEPTH_PATCH, DEPTH_PATCH)
+        patches = x.transpose(2, 3).flatten(3).float()  # [n, 10, 20, 16]; training batches carry float16
+        patch = self.convs[0]
+        # [n, 10, 20, C] seen as [n, C, 10, 20]: channels-last, which the next convolution takes faster too
+        x = nn.functional.linear(patches, patch.weight.flatten(1), patch.bias).permute(0, 3, 1, 2)
+        x = self.convs[1:](x)
         return self.out(x.flatten(1)).reshape(*lead, -1)
 
 

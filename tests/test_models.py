@@ -22,10 +22,10 @@ from torchrl.objectives.value import GAE
 
 from envs import parallel_env
 from envs.spaces import (
-    HEAD_INDEX, HEAD_NAMES, HEAD_OFFSETS, HEAD_SIZES, HEADS, LIDAR_SHAPE, MASK_SIZE, NUM_HEADS,
+    DEPTH_SHAPE, HEAD_INDEX, HEAD_NAMES, HEAD_OFFSETS, HEAD_SIZES, HEADS, LIDAR_SHAPE, MASK_SIZE, NUM_HEADS,
 )
 from models.config import CONF_DIR, ModelConfig, load_model_config
-from models.encoders import LidarEncoder
+from models.encoders import DepthEncoder, LidarEncoder
 from models.fake_data import fake_batch, random_head_masks
 from models.heads import AutoregressiveHeads, AutoregressiveMaskedHeads
 from models.policy import PolicyKeys, build_policy
@@ -220,6 +220,20 @@ def test_entropy_is_per_head_and_sums_to_the_total(small):
 
 
 # -- encoders -------------------------------------------------------------
+
+
+def test_the_depth_encoder_is_its_convolutions_over_the_image(small):
+    """The patch layer runs as a linear layer over 4x4 patches: the same numbers as the convolution its
+    weights belong to (and so the same snapshot layout), for every leading shape."""
+    torch.manual_seed(0)
+    encoder = DepthEncoder([4, 6], 8)
+    depth = torch.rand(3, 2, *DEPTH_SHAPE)
+    x = depth.reshape(-1, 1, *DEPTH_SHAPE)
+    for layer in encoder.convs:
+        x = layer(x)
+    reference = encoder.out(x.flatten(1)).reshape(3, 2, -1)
+    torch.testing.assert_close(encoder(depth), reference, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(encoder(depth.half()), encoder(depth.half().float()))
 
 
 def test_rolling_the_lidar_ring_rolls_the_conv_features(small):
