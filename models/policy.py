@@ -3,10 +3,14 @@ heads (actor) and value head (critic), as TorchRL operators.
 
     policy = build_policy(load_model_config("default"))
     env = env.append_transform(policy.make_tensordict_primer())  # plus InitTracker()
-    collector = Collector(env, policy.actor, ...)
+    collector = Collector(env, policy.acting(), ...)
     gae = GAE(gamma=..., lmbda=..., value_network=policy.value)
     gae.set_keys(**policy.keys.advantage_keys())
     loss = policy.ppo_loss(clip_epsilon=0.2, entropy_coeff=0.01)   # a HeadEntropyPPOLoss
+
+Collectors and players act through ``policy.acting()`` (:class:`ActingStep`
+over :class:`PolicyStep`, the plain-tensor step that ONNX export traces): the
+actor's and the value head's numbers in one module.
 
 ``policy.networks`` owns every parameter under stable names: snapshot it with
 :func:`models.snapshots.save_policy_weights`. ``policy.actor`` and
