@@ -15,10 +15,11 @@ from models.config import LIDAR_STRIDE, ModelConfig
 
 # Depth image: the first convolution cuts the image into 4x4 patches (a cheap
 # downsampling of the 40 x 80 image to 10 x 20); later ones are 3x3, stride 2.
-# The patch convolution runs as a linear layer over the patches (the same
-# weights): on one CPU thread oneDNN's weight gradient of a stride-4, one-channel
-# convolution took half of a PPO update, the matrix product a fifth of that
-# (``benchmarks/policy.py``, training).
+# Where a gradient is wanted (the learner), the patch convolution runs as a
+# linear layer over the patches (the same weights and numbers): on one CPU
+# thread oneDNN's weight gradient of a stride-4, one-channel convolution took
+# half of a PPO minibatch, the matrix product a fifth of that. Without one
+# (collection, evaluation, export) the convolution itself is the faster forward.
 DEPTH_PATCH = 4
 DEPTH_KERNEL = 3
 # Lidar ring: kernel 5 (12.5 degrees at 144 rays), circular padding so that
@@ -56,14 +57,23 @@ class DepthEncoder(nn.Module):
 
     def forward(self, depth: torch.Tensor) -> torch.Tensor:
         lead = depth.shape[:-2]
+        depth = depth.float()  # training batches carry it in float16
+        if torch.is_grad_enabled():
+            x = self._patch_layer(depth)
+            for layer in self.convs[1:]:
+                x = layer(x)
+        else:
+            x = self.convs(depth.reshape(-1, 1, *DEPTH_SHAPE))
+        return self.out(x.flatten(1)).reshape(*lead, -1)
+
+    def _patch_layer(self, depth: torch.Tensor) -> torch.Tensor:
+        """The first convolution, as a linear layer over the image's 4x4 patches."""
         rows, cols = DEPTH_SHAPE
         x = depth.reshape(-1, rows // DEPTH_PATCH, DEPTH_PATCH, cols // DEPTH_PATCH, DEPTH_PATCH)
-        patches = x.transpose(2, 3).flatten(3).float()  # [n, 10, 20, 16]; training batches carry float16
+        patches = x.transpose(2, 3).flatten(3)  # [n, 10, 20, 16]
         patch = self.convs[0]
         # [n, 10, 20, C] seen as [n, C, 10, 20]: channels-last, which the next convolution takes faster too
-        x = nn.functional.linear(patches, patch.weight.flatten(1), patch.bias).permute(0, 3, 1, 2)
-        x = self.convs[1:](x)
-        return self.out(x.flatten(1)).reshape(*lead, -1)
+        return nn.functional.linear(patches, patch.weight.flatten(1), patch.bias).permute(0, 3, 1, 2)
 
 
 class LidarEncoder(nn.Module):

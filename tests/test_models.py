@@ -223,8 +223,8 @@ def test_entropy_is_per_head_and_sums_to_the_total(small):
 
 
 def test_the_depth_encoder_is_its_convolutions_over_the_image(small):
-    """The patch layer runs as a linear layer over 4x4 patches: the same numbers as the convolution its
-    weights belong to (and so the same snapshot layout), for every leading shape."""
+    """With a gradient the patch layer runs as a linear layer over 4x4 patches: the same numbers as the
+    convolution its weights belong to (and so the same snapshot layout), for every leading shape."""
     torch.manual_seed(0)
     encoder = DepthEncoder([4, 6], 8)
     depth = torch.rand(3, 2, *DEPTH_SHAPE)
@@ -232,7 +232,9 @@ def test_the_depth_encoder_is_its_convolutions_over_the_image(small):
     for layer in encoder.convs:
         x = layer(x)
     reference = encoder.out(x.flatten(1)).reshape(3, 2, -1)
-    torch.testing.assert_close(encoder(depth), reference, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(encoder(depth), reference, rtol=1e-5, atol=1e-6)  # with grad: the linear layer
+    with torch.no_grad():  # without: the convolution
+        torch.testing.assert_close(encoder(depth), reference, rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(encoder(depth.half()), encoder(depth.half().float()))
 
 
