@@ -28,9 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from league.onnx_player import OnnxPolicy  # noqa: E402
 from models.config import load_model_config  # noqa: E402
 from models.export import INPUTS, NOISE_SHAPE, export_onnx  # noqa: E402
-from models.policy import PolicyStep  # noqa: E402
 from models.fake_data import fake_batch  # noqa: E402
-from models.policy import PolicyKeys, build_policy  # noqa: E402
+from models.policy import PolicyKeys, PolicyStep, build_policy  # noqa: E402
 
 
 def _rate(step, batch: int, seconds: float) -> float:

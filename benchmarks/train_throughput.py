@@ -41,7 +41,7 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import AGENTS, parallel_env
-from league.train.collection import acting_policy, make_match_env
+from league.train.collection import make_match_env
 from league.train.config import LeagueConfig, register_schema, to_train_config
 from models.config import load_model_config
 from models.policy import ENCODED_PARTS, MASKS_PART, build_policy
@@ -53,7 +53,7 @@ PARTS = (*ENCODED_PARTS, MASKS_PART)
 @torch.no_grad()
 def raw_rate(policy, arena, lanes: int, steps: int) -> float:
     """Agent-steps/s of a hand-written loop over ``lanes`` arenas with the acting policy."""
-    keys, actor = policy.keys, acting_policy(policy)
+    keys, actor = policy.keys, policy.acting()
     envs = [parallel_env(config=arena) for _ in range(lanes)]
     obs = [env.reset(seed=i)[0] for i, env in enumerate(envs)]
     hidden = torch.zeros(lanes, len(AGENTS), policy.config.lstm_size)
@@ -87,7 +87,7 @@ def raw_rate(policy, arena, lanes: int, steps: int) -> float:
 def collector_rate(policy, arena, lanes: int, steps: int) -> float:
     """Agent-steps/s of a TorchRL Collector over MatchEnv (mirror matches), same process and policy."""
     env = make_match_env(arena, lanes, LeagueConfig(), policy.config)
-    collector = Collector(env, acting_policy(policy), frames_per_batch=lanes * steps, total_frames=-1)
+    collector = Collector(env, policy.acting(), frames_per_batch=lanes * steps, total_frames=-1)
     batches = iter(collector)
     next(batches)
     start = time.perf_counter()

@@ -80,8 +80,9 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
     import numpy as np
 
     from league.onnx_player import OnnxPolicy
-    from models.export import INPUTS, NOISE_SHAPE
+    from models.export import INPUTS
     from models.fake_data import fake_batch
+    from models.heads import gumbel_noise
     from models.policy import PolicyKeys, PolicyStep
 
     generator = torch.Generator().manual_seed(0)
@@ -89,7 +90,7 @@ def verify_export(networks, config: ModelConfig, path: Path, batch: int = 8, ato
     inputs = {name: td.get(("observation", name)).float() for name in INPUTS[:6]}
     inputs["h"] = torch.randn(batch, config.lstm_size, generator=generator) * 0.5
     inputs["c"] = torch.randn(batch, config.lstm_size, generator=generator) * 0.5
-    inputs["noise"] = -torch.log(-torch.log(torch.rand(batch, *NOISE_SHAPE, generator=generator).clamp(1e-9, 1 - 1e-9)))
+    inputs["noise"] = gumbel_noise((batch,), generator)
     with torch.no_grad():
         expected = PolicyStep(networks)(*(inputs[name] for name in INPUTS))
     got = OnnxPolicy(path).run({k: v.numpy() for k, v in inputs.items()}, inputs["h"].numpy(), inputs["c"].numpy(),

@@ -51,10 +51,12 @@ def normalized_entropy(entropy: torch.Tensor, legal_count: torch.Tensor) -> torc
     return torch.where(legal_count > 1, entropy / torch.log(legal_count.clamp_min(2).to(entropy.dtype)), 0.0)
 
 
-def _with_fallback(legal: torch.Tensor, env: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Rules give way where they leave nothing; an empty env mask gives way to every valid value."""
-    legal = torch.where(legal.any(-1, keepdim=True), legal, env)
-    return torch.where(legal.any(-1, keepdim=True), legal, valid)
+def _or_fallback(legal: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """``legal``, or ``fallback`` where ``legal`` leaves nothing (logical ops: ONNX has no bool Where).
+
+    Rules give way to the env mask, ``_or_fallback(env & allowed, _or_fallback(env, valid))``, and an
+    empty env mask to every valid value."""
+    return legal | (fallback & ~legal.any(-1, keepdim=True))
 
 
 class AutoregressiveHeads(nn.Module):
@@ -89,12 +91,6 @@ class AutoregressiveHeads(nn.Module):
     def forward(self, core: torch.Tensor) -> torch.Tensor:
         return self.torso(core)
 
-    def head_logits(self, h: int, x: torch.Tensor) -> torch.Tensor:
-        """Logits of head ``h`` from its input ``x`` (torso features + embeddings of earlier values)."""
-        n = HEAD_SIZES[h]
-        hidden = torch.relu(x @ self.w1[h] + self.b1[h])
-        return hidden @ self.w2[h, :, :n] + self.b2[h, :n]
-
     def all_logits(self, x: torch.Tensor) -> torch.Tensor:
         """Padded logits ``[*, NUM_HEADS, MAX_HEAD]`` of every head from inputs ``[*, NUM_HEADS, width]``."""
         lead = x.shape[:-2]
@@ -114,7 +110,7 @@ class AutoregressiveHeads(nn.Module):
         before = torch.cat([torch.zeros_like(emb[..., :1, :]), emb[..., :-1, :].cumsum(-2)], dim=-2)
         logits = self.all_logits(features.unsqueeze(-2) + before)
         env = self._pad(env_masks)
-        legal = _with_fallback(env & ~self._pad(self.forbid[flat].any(-2)), env, self.valid)
+        legal = _or_fallback(env & ~self._pad(self.forbid[flat].any(-2)), _or_fallback(env, self.valid))
         return _masked_log_softmax(logits, legal), legal
 
     def decode(self, features: torch.Tensor, env_masks: torch.Tensor, noise: torch.Tensor | None = None):
@@ -130,17 +126,15 @@ class AutoregressiveHeads(nn.Module):
         lead = features.shape[:-1]
         x = features.reshape(-1, features.shape[-1])
         env = self._pad(env_masks.reshape(-1, MASK_SIZE))  # [N, NUM_HEADS, MAX_HEAD]
-        # the fallback of a head whose env mask is empty: every value (logical ops: ONNX has no bool Where)
-        env_or_all = env | ~env.any(-1, keepdim=True)
+        env_or_all = _or_fallback(env, self.valid)  # a head whose env mask is empty may take every value
         allowed = torch.ones_like(env_masks.reshape(-1, MASK_SIZE))  # no value chosen yet forbids anything
         if noise is not None:
             noise = noise.reshape(-1, NUM_HEADS, MAX_HEAD)
         floor = torch.finfo(x.dtype).min
         values, log_probs = [], []
         for h, (o, n) in enumerate(zip(HEAD_OFFSETS, HEAD_SIZES)):
-            legal = env[:, h, :n] & allowed[:, o:o + n]
             # the rules give way where they leave nothing, then the env mask where it is empty
-            legal = legal | (env_or_all[:, h, :n] & ~legal.any(-1, keepdim=True))
+            legal = _or_fallback(env[:, h, :n] & allowed[:, o:o + n], env_or_all[:, h, :n])
             hidden = torch.relu(torch.addmm(self.b1[h], x, self.w1[h]))
             logits = torch.addmm(self.b2[h, :n], hidden, self.w2[h, :, :n])
             logp = torch.log_softmax(torch.where(legal, logits, floor), dim=-1)

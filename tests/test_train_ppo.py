@@ -13,7 +13,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import set_recurrent_mode
 
 from envs import make_config
-from league.train.collection import acting_policy, make_collector
+from league.train.collection import make_collector
 from league.train.config import AlgoConfig, CollectorConfig, LeagueConfig, OpponentEntry, TrainConfig
 from league.train.loop import TrainingRun
 from league.train.ppo import (
@@ -40,7 +40,7 @@ def collected():
     policy = build_policy(config.model)
     with torch.no_grad():  # a memory that matters: the replay test then sees a wrong LSTM state
         policy.networks.core.weight_hh.mul_(4.0)
-    collector = make_collector(config, acting_policy(policy), seed=0)
+    collector = make_collector(config, policy.acting(), seed=0)
     batches = iter(collector)
     first, second = next(batches), next(batches)
     collector.shutdown()

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from envs import make_config
-from league.train.collection import acting_policy, make_collector
+from league.train.collection import make_collector
 from league.train.config import AlgoConfig, CollectorConfig, LeagueConfig, OpponentEntry, TrainConfig
 from league.train.ppo import gae_targets, vtrace, vtrace_targets
 from models.config import load_model_config
@@ -57,7 +57,7 @@ def collected():
                          league=LeagueConfig(opponents=[OpponentEntry(kind="mirror"), OpponentEntry(kind="random")]))
     torch.manual_seed(0)
     policy = build_policy(config.model)
-    collector = make_collector(config, acting_policy(policy), seed=0)
+    collector = make_collector(config, policy.acting(), seed=0)
     data = next(iter(collector))
     collector.shutdown()
     return policy, data

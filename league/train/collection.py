@@ -24,7 +24,7 @@ from league.train.config import LeagueConfig, TrainConfig
 from league.train.match_env import MatchEnv
 from league.train.opponents import make_opponent_source
 from models.config import ModelConfig
-from models.policy import Policy, build_policy
+from models.policy import build_policy
 
 
 def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: ModelConfig,
@@ -36,16 +36,10 @@ def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: 
     return TransformedEnv(env, Compose(InitTracker(), primer))
 
 
-def acting_policy(policy: Policy) -> TensorDictModule:
-    """The collectors' policy (``Policy.acting``): writes the action, its log-prob, the value and the next
-    LSTM state only."""
-    return policy.acting()
-
-
 def make_collector(config: TrainConfig, actor: TensorDictModule, seed: int):
     """The TorchRL collector of ``config.collector``: endless, ``frames_per_batch`` frames per batch.
 
-    ``actor`` (an :func:`acting_policy`) must live on the CPU. With
+    ``actor`` (a ``Policy.acting()``) must live on the CPU. With
     ``workers > 0`` each worker keeps its own copy of the weights, refreshed
     by ``collector.update_policy_weights_(actor)`` after each update, and
     tags every frame with the version of the weights that acted

@@ -29,7 +29,7 @@ from typing import Callable
 import torch
 
 from league.train.checkpoints import list_checkpoints, load_latest, save_checkpoint
-from league.train.collection import acting_policy, batches, make_collector
+from league.train.collection import batches, make_collector
 from league.train.config import TrainConfig
 from league.train.metrics import TrainingMatch, Speed, TrainingLog, finished_matches
 from league.train.ppo import PPOLearner, learner_sequences
@@ -62,7 +62,7 @@ class TrainingRun:
         else:
             self.acting = build_policy(config.model)  # a CPU copy for collection, refreshed after each update
             self.policy.networks.to(self.device)
-        self.actor = acting_policy(self.acting)
+        self.actor = self.acting.acting()
         self.learner = PPOLearner(self.policy, config.algo, torch.Generator().manual_seed(config.seed))
         self.counters = Counters()
 
