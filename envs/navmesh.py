@@ -22,6 +22,7 @@ import hashlib
 import logging
 import math
 import os
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,11 @@ def cache_dir() -> Path:
     return Path(root) / "navmesh"
 
 
+# The navmesh of each map object in this process (its triangle grid alone is a map-sized array, and
+# rasterising it takes about 30 ms): the arenas of one map share its arrays.
+_BUILT: "weakref.WeakKeyDictionary[ArenaMap, Navmesh]" = weakref.WeakKeyDictionary()
+
+
 class Navmesh:
     """Triangles of the walkable ground and path queries over them."""
 
@@ -63,10 +69,13 @@ class Navmesh:
         self.triangles = np.ascontiguousarray(triangles, np.float64)  # (T, 3, 2), counter-clockwise
         self.neighbours = np.ascontiguousarray(neighbours, np.int32)  # (T, 3): across edge k = (v[k], v[k+1])
         self.width, self.height, self.cell_size = float(width), float(height), float(cell_size)
-        n = len(self.triangles)
         self.component = _components(self.neighbours)
         self.triangle_grid = np.full((int(round(height / cell_size)), int(round(width / cell_size))), -1, np.int32)
         _rasterise_triangles(self.triangles, cell_size, self.triangle_grid)
+        self._new_scratch()
+
+    def _new_scratch(self) -> None:
+        n = len(self.triangles)
         # A* scratch, reused by every query (a stamp marks what the current query touched)
         self._g = np.zeros(n)
         self._came = np.zeros(n, np.int32)
@@ -81,9 +90,29 @@ class Navmesh:
 
     # -- build and cache ---------------------------------------------------------
 
+    def sharing_mesh(self) -> "Navmesh":
+        """Another navmesh over the same triangles, grids and components (read only, shared), with its own
+        query scratch: what each arena of one map needs."""
+        other = object.__new__(type(self))
+        other.triangles, other.neighbours, other.component = self.triangles, self.neighbours, self.component
+        other.width, other.height, other.cell_size = self.width, self.height, self.cell_size
+        other.triangle_grid = self.triangle_grid
+        other._new_scratch()
+        return other
+
     @classmethod
     def for_map(cls, arena_map: ArenaMap, use_cache: bool = True) -> "Navmesh":
-        """The map's navmesh, from the disk cache when one was built before."""
+        """The map's navmesh: shared with the other arenas of this map object in the process (lanes of a
+        match runner, a collector's envs), else from the disk cache when one was built before."""
+        if use_cache:
+            built = _BUILT.get(arena_map)
+            if built is None:
+                built = _BUILT[arena_map] = cls._load_or_build(arena_map)
+            return built.sharing_mesh()
+        return cls._load_or_build(arena_map, use_cache=False)
+
+    @classmethod
+    def _load_or_build(cls, arena_map: ArenaMap, use_cache: bool = True) -> "Navmesh":
         key = hashlib.sha256(f"{arena_map.content_hash()}:{_BUILD_HASH}".encode()).hexdigest()[:32]
         path = cache_dir() / f"{key}.npz"
         if use_cache and path.exists():

@@ -18,7 +18,8 @@ from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
 # reset(options=...) keys; the last three change one match only (a curriculum's stage).
-RESET_OPTIONS = ("region", "spawn", "nsrl_agents", "spawn_distance", "intel_ping_s", "penalty_scale")
+RESET_OPTIONS = ("region", "spawn", "nsrl_agents", "depth_agents", "spawn_distance", "intel_ping_s",
+                 "penalty_scale")
 # What info[agent] holds each step (all fixed-shape numbers so TorchRL can spec them).
 INFO_KEYS = {
     "reward_terms": "the step's weighted reward terms, envs.sim.REWARD_TERMS order; they sum to the reward",
@@ -72,7 +73,10 @@ class ArenaParallelEnv(ParallelEnv):
     the agents at given points, facing a random way or, as (x, y, yaw), a given
     one (scenarios such as a shooting range); ``options={"nsrl_agents":
     ["player_0"]}`` applies the config's NSRL rules to those agents only (an
-    opponent that plays the same whether or not the learner has the rules).
+    opponent that plays the same whether or not the learner has the rules);
+    ``options={"depth_agents": ["player_0"]}`` renders the depth image of those
+    agents only, the others' reading zeros (for a player that never looks at it:
+    it is two thirds of an agent's perception).
     For one match, ``"spawn_distance": (min, max)`` metres, ``"intel_ping_s"``
     (each side learns where the other stands every that many seconds; 0 never)
     and ``"penalty_scale"`` (times the human-like penalties' weights, in [0, 1])
@@ -114,6 +118,7 @@ class ArenaParallelEnv(ParallelEnv):
         region = options.pop("region", self.config.region)
         spawn = options.pop("spawn", None)
         nsrl_agents = options.pop("nsrl_agents", self.possible_agents)
+        depth_agents = options.pop("depth_agents", self.possible_agents)
         spawn_distance = options.pop("spawn_distance", None)
         intel_ping_s = options.pop("intel_ping_s", None)
         penalty_scale = options.pop("penalty_scale", 1.0)
@@ -134,11 +139,8 @@ class ArenaParallelEnv(ParallelEnv):
             raise ValueError(f"reset: intel_ping_s={intel_ping_s!r}, expected seconds >= 0 (0: never) or None")
         if not (_is_number(penalty_scale) and 0 <= penalty_scale <= 1):
             raise ValueError(f"reset: penalty_scale={penalty_scale!r}, expected a number in [0, 1]")
-        if (isinstance(nsrl_agents, (str, bytes)) or not isinstance(nsrl_agents, (list, tuple, set, frozenset))
-                or not all(isinstance(a, str) for a in nsrl_agents)
-                or not set(nsrl_agents) <= set(self.possible_agents)):
-            raise ValueError(f"reset: nsrl_agents={nsrl_agents!r}, expected a list of agents from "
-                             f"{self.possible_agents} (those the config's NSRL rules apply to)")
+        self._check_agents("nsrl_agents", nsrl_agents, "those the config's NSRL rules apply to")
+        self._check_agents("depth_agents", depth_agents, "those whose depth image is rendered")
         # a bool is an int to Python, but region=True is a mistake, not region 1
         if region is not None and not (isinstance(region, (int, np.integer)) and not isinstance(region, (bool, np.bool_))
                                        and 0 <= region < 8):
@@ -155,11 +157,18 @@ class ArenaParallelEnv(ParallelEnv):
         # a new seed's generator is adopted only once the core has reset with it
         rng = np.random.default_rng(seed) if seed is not None else self._np_random
         self.core.reset(rng, None if region is None else int(region), spawn,
-                        nsrl=[a in nsrl_agents for a in self.possible_agents], spawn_distance=spawn_distance,
+                        nsrl=[a in nsrl_agents for a in self.possible_agents],
+                        depth=[a in depth_agents for a in self.possible_agents], spawn_distance=spawn_distance,
                         intel_ping_s=intel_ping_s, penalty_scale=float(penalty_scale))
         self._np_random = rng
         self.agents = list(self.possible_agents)
         return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
+
+    def _check_agents(self, option: str, agents: Any, meaning: str) -> None:
+        if (isinstance(agents, (str, bytes)) or not isinstance(agents, (list, tuple, set, frozenset))
+                or not all(isinstance(a, str) for a in agents) or not set(agents) <= set(self.possible_agents)):
+            raise ValueError(f"reset: {option}={agents!r}, expected a list of agents from {self.possible_agents} "
+                             f"({meaning})")
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:

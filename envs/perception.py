@@ -165,17 +165,19 @@ def _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, ldist, lkind):
 
 
 @njit(cache=True)
-def sense_kernel(st, prm, tops, levels, ceiling, kind, top, ground, blocked, cs, depth, lidar, lidar_kind, lidar_dist_height,
-                 column_dirs):
-    """Cast every agent's rays: the depth image, the lidar ring (with each
-    ray's hit kept for the env vector), and the cover they show."""
+def sense_kernel(st, prm, tops, levels, ceiling, kind, top, ground, blocked, cs, depth, depth_on, lidar, lidar_kind,
+                 lidar_dist_height, column_dirs):
+    """Cast every agent's rays: the depth image (of the agents with ``depth_on``), the lidar ring (with
+    each ray's hit kept for the env vector), and the cover they show."""
     parts = np.empty((3, 5))
     tan_rows = np.empty(DEPTH_H)
     inv_cos = np.empty(DEPTH_H)
     roof_d = np.empty(DEPTH_H)
     for a in range(NUM_AGENTS):
         body_parts(st, 1 - a, parts)
-        _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs, roof_d)
+        if depth_on[a]:
+            _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, depth[a], tan_rows, inv_cos, column_dirs,
+                          roof_d)
         _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[a, 0],
                     lidar_kind[a], lidar_dist_height[a, 1])
         _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a])

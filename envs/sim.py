@@ -133,6 +133,9 @@ class ArenaCore:
         self.opponent = np.zeros((n, sp.OPPONENT.size), np.float32)
         self.env = np.zeros((n, sp.ENV.size), np.float32)
         self.depth = np.zeros((n,) + sp.DEPTH_SHAPE, np.float32)
+        # whose depth image is rendered (reset's ``depth``): two thirds of an agent's perception, and a scripted
+        # player never reads it; an agent without one reads zeros
+        self.depth_on = np.ones(n, np.bool_)
         self.lidar = np.zeros((n,) + sp.LIDAR_SHAPE, np.float32)
         self.masks = np.ones((n, sp.MASK_SIZE), np.int8)
         self.reward_terms = np.zeros((n, len(REWARD_TERMS)))
@@ -195,13 +198,14 @@ class ArenaCore:
 
     def reset(self, rng: np.random.Generator, region: int | None = None, spawn=None,
               nsrl=(True, True), spawn_distance=None, intel_ping_s: float | None = None,
-              penalty_scale: float = 1.0) -> None:
+              penalty_scale: float = 1.0, depth=(True, True)) -> None:
         """Spawn both agents in one region, out of each other's sight; or, for a
         scenario, at ``spawn = ((x0, y0), (x1, y1))`` (or with a third value, yaw) as given.
         ``nsrl[a]``: the config's NSRL rules (navmesh paths, rule-based shooting) apply to agent a.
         For this match only (a curriculum's stage): ``spawn_distance`` (min, max) metres instead of the
         config's, ``intel_ping_s`` instead of ``config.intel_ping_s``, and ``penalty_scale`` times the
-        weights of the human-like penalties (``HUMAN_LIKE_TERMS``)."""
+        weights of the human-like penalties (``HUMAN_LIKE_TERMS``). ``depth[a]``: agent a's depth image is
+        rendered; without it the image reads zeros (for a player that does not look at it)."""
         # Everything that can fail comes first, and the generator's state is put back if it does: a reset
         # that raises leaves the running episode and the random stream exactly as they were.
         if spawn is not None:
@@ -236,6 +240,8 @@ class ArenaCore:
         self.world[W_REGION] = region
         self.track[:] = 0.0
         self.track[:, :, 2] = NEVER
+        self.depth_on[:] = [bool(d) for d in depth]
+        self.depth[~self.depth_on] = 0.0
         for a in range(NUM_AGENTS):
             st[a, S_HEALTH] = self.config.combatant.max_health
             st[a, S_MAG] = self.config.rifle.magazine
@@ -451,7 +457,8 @@ class ArenaCore:
     def _observe(self) -> None:
         m = self.map
         sense_kernel(self.state, self.params, self.tops, self.levels, self.ceiling, m.kind, m.top, m.ground, m.blocked,
-                     self.cell_size, self.depth, self.lidar, self.lidar_kind, self.lidar_dist_height, self.column_dirs)
+                     self.cell_size, self.depth, self.depth_on, self.lidar, self.lidar_kind, self.lidar_dist_height,
+                     self.column_dirs)
         observe_kernel(self.state, self.world, self.params, m.top, self.ceiling, m.ground, m.blocked, self.obstacle_height_2m,
                        self.ground_2m, self.cell_size, self.track, self.prev_action, self.regions, self.basic,
                        self.opponent, self.env, self.masks, self.config.max_steps, self.lidar_kind,

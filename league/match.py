@@ -19,6 +19,8 @@ timeout, or both died at once) or ``LOSS`` (-1); the league store's score is
 * :func:`nsrl_agents`: the one place that decides which agents get the arena's
   NSRL rules: the learned players' (policies, ONNX models, people, the learner
   itself), and the scripted ones' (BT levels, random) only with ``opponent_nsrl``.
+* :func:`depth_agents`: the agents whose depth image the arena renders: those of the players that look
+  at it (not a BT level, not random), or every agent when the match is recorded.
 * :class:`MatchLanes`: matches side by side, one arena each, with the players
   acting in one batch across lanes (policy players of one network in one
   forward pass). The training env (``league.train.match_env.MatchEnv``) drives
@@ -173,6 +175,20 @@ def nsrl_agents(players: tuple[Player | None, Player | None], side_a: int, oppon
     return [agents[k] for k in (A, B) if opponent_nsrl or is_learned(players[k])]
 
 
+def reads_depth(player: Player | None) -> bool:
+    """Whether a player looks at the depth image (None, the learner acted from outside, does). A BT level and
+    the random player declare ``reads_depth = False``: the arena then skips its depth image, two thirds of
+    an agent's perception."""
+    return player is None or getattr(player, "reads_depth", True)
+
+
+def depth_agents(players: tuple[Player | None, Player | None], side_a: int, everyone: bool = False) -> list[str]:
+    """The agents whose depth image the arena renders: those of the players that read it, or with
+    ``everyone`` (a recorded match: a replay shows both views) both."""
+    agents = (AGENTS[side_a], AGENTS[1 - side_a])
+    return [agents[k] for k in (A, B) if everyone or reads_depth(players[k])]
+
+
 def schedule(seeds: Iterable[int], regions: Sequence[int] = tuple(range(8)), swap_sides: bool = True,
              options: dict | None = None) -> list[MatchSpec]:
     """One match per seed, region ``regions[i % len(regions)]``; with ``swap_sides`` player A takes
@@ -213,10 +229,11 @@ class MatchLanes:
 
     ``start`` a match in a lane, ``act`` for the actions of the players the lanes hold (one batch across
     lanes), ``step`` a lane with both players' actions; a lane whose match is over has its ``outcome``
-    (and, with ``replays``, its replay saved). Who gets the NSRL rules is :func:`nsrl_agents`'s call."""
+    (and, with ``replays``, its replay saved). Who gets the NSRL rules is :func:`nsrl_agents`'s call, whose
+    depth image is rendered :func:`depth_agents`' (every agent's with ``replays`` or ``every_depth``)."""
 
     def __init__(self, arena: ArenaConfig | Sequence[ArenaParallelEnv], lanes: int = 1, opponent_nsrl: bool = True,
-                 replays: str | Path | None = None):
+                 replays: str | Path | None = None, every_depth: bool = False):
         if isinstance(arena, ArenaConfig):
             arena_map = build_map(arena)
             self.arenas = [ArenaParallelEnv(arena, arena_map=arena_map) for _ in range(lanes)]
@@ -224,6 +241,7 @@ class MatchLanes:
             self.arenas = list(arena)
         self.opponent_nsrl = opponent_nsrl
         self.replays = None if replays is None else Path(replays)
+        self.every_depth = every_depth or replays is not None
         self.playing: list[_InPlay | None] = [None] * len(self.arenas)
 
     def __len__(self) -> int:
@@ -232,9 +250,10 @@ class MatchLanes:
     def start(self, lane: int, spec: MatchSpec, players: tuple, names: tuple[str, str], index: int = 0) -> None:
         """Reset lane ``lane`` to a new match: the players (``None``: acted from outside, the learner) with
         their seeds, the arena with the spec's seed, region, options and the NSRL agents."""
-        if "nsrl_agents" in spec.options:
-            raise ValueError("a match's reset options name nsrl_agents; who gets the NSRL rules is "
-                             "league.match.nsrl_agents's to decide: pass opponent_nsrl instead")
+        for option, decides in (("nsrl_agents", "league.match.nsrl_agents's to decide: pass opponent_nsrl instead"),
+                                ("depth_agents", "league.match.depth_agents' to decide, from the players")):
+            if option in spec.options:
+                raise ValueError(f"a match's reset options name {option}; it is {decides}")
         arena = self.arenas[lane]
         for k, player in enumerate(players):
             if player is None:
@@ -242,7 +261,8 @@ class MatchLanes:
             if hasattr(player, "play_in"):
                 player.play_in(arena.config)
             player.reset(player_seed(spec.seed, k))
-        options = {**spec.options, "nsrl_agents": nsrl_agents(players, spec.side_a, self.opponent_nsrl)}
+        options = {**spec.options, "nsrl_agents": nsrl_agents(players, spec.side_a, self.opponent_nsrl),
+                   "depth_agents": depth_agents(players, spec.side_a, self.every_depth)}
         if spec.region is not None:
             options["region"] = spec.region
         observations, infos = arena.reset(seed=spec.seed, options=options)
@@ -385,7 +405,7 @@ class Match:
 
     def __init__(self, env: ArenaParallelEnv, players: tuple, names: tuple[str, str], spec: MatchSpec,
                  index: int = 0, opponent_nsrl: bool = True, record_replay: bool = False):
-        self.lanes = MatchLanes([env], opponent_nsrl=opponent_nsrl)
+        self.lanes = MatchLanes([env], opponent_nsrl=opponent_nsrl, every_depth=record_replay)
         self.env = env
         self.lanes.start(0, spec, players, names, index)
         self.spec, self.names = spec, tuple(names)

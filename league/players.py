@@ -42,7 +42,9 @@ from models.snapshots import load_policy_weights
 class Player(Protocol):
     """One side of a match. A player may also carry a ``name`` for the match
     records (the runner falls back to its class name), ``learned = False``
-    when it is scripted (``league.match.nsrl_agents``), and ``play_in(arena)``,
+    when it is scripted (``league.match.nsrl_agents``), ``reads_depth = False``
+    when it never looks at the depth image (the arena then skips rendering it,
+    ``league.match.depth_agents``), and ``play_in(arena)``,
     which the runner calls before each match with the arena's config (a BT
     decodes its observation with that arena's scales)."""
 
@@ -61,6 +63,7 @@ class RandomPlayer:
 
     name = "random"
     learned = False  # scripted: the arena's NSRL rules reach it only with opponent_nsrl (league.match.nsrl_agents)
+    reads_depth = False  # the arena skips its depth image (league.match.depth_agents)
 
     def __init__(self) -> None:
         self.rng = np.random.default_rng(0)
@@ -76,6 +79,7 @@ class BTPlayer:
     """A behaviour tree of one level (``league.bt``) as a player."""
 
     learned = False  # scripted: the arena's NSRL rules reach it only with opponent_nsrl (league.match.nsrl_agents)
+    reads_depth = False  # it reads the lidar and the vectors, never the depth image (league.bt.percept)
 
     def __init__(self, level: BTLevel | str, decision_hz: float = 10.0):
         self.level = load_level(level) if isinstance(level, str) else level

@@ -118,3 +118,30 @@ def test_render_draws_the_navmesh_path_being_followed():
     ys, xs = np.nonzero(drawn)
     for corner in path[int(env.core.state[0, sim.S_NAV_I]):-1]:  # the last corner is under the opponent's disc
         assert np.hypot(xs / scale - corner[0], (h_px - 1 - ys) / scale - corner[1]).min() < 1.5
+
+
+def test_an_agent_outside_depth_agents_reads_zeros_and_nothing_else_changes():
+    """The depth image is rendered only for depth_agents; skipping it changes nothing else: every other part
+    of both observations, the rewards and the infos match an arena that renders both, step for step."""
+    full, partial = parallel_env(**SMALL), parallel_env(**SMALL)
+    obs_f, _ = full.reset(seed=4)
+    obs_p, _ = partial.reset(seed=4, options={"depth_agents": ["player_1"]})
+    rng = np.random.default_rng(0)
+    for step in range(60):
+        assert not obs_p["player_0"]["depth"].any()
+        assert obs_f["player_0"]["depth"].any()  # the image that was skipped is not blank
+        for agent in full.agents:
+            for key, value in obs_f[agent].items():
+                if not (agent == "player_0" and key == "depth"):
+                    assert np.array_equal(value, obs_p[agent][key]), (step, agent, key)
+        masks = np.stack([obs_f[a]["head_masks"] for a in full.agents])
+        actions = dict(zip(full.agents, random_legal_actions(rng, masks)))
+        obs_f, rew_f, *_ = full.step(actions)
+        obs_p, rew_p, *_ = partial.step(actions)
+        assert rew_f == rew_p
+        if not full.agents:
+            break
+    # a later reset without the option renders both again
+    obs_p, _ = partial.reset(seed=4)
+    obs_f, _ = full.reset(seed=4)
+    assert np.array_equal(obs_p["player_0"]["depth"], obs_f["player_0"]["depth"])

@@ -6,8 +6,8 @@ import pytest
 
 from envs import AGENTS, make_config, parallel_env
 from envs.sim import S_NSRL
-from league.match import (A, B, DRAW, LOSS, WIN, MatchLanes, MatchOutcome, MatchResults, MatchSpec, nsrl_agents,
-                          play_matches, player_seed)
+from league.match import (A, B, DRAW, LOSS, WIN, MatchLanes, MatchOutcome, MatchResults, MatchSpec, depth_agents,
+                          nsrl_agents, play_matches, player_seed)
 from league.players import BTPlayer, Player, RandomPlayer, make_player_factory
 
 SMALL_ARENA = dict(map_size=(400.0, 200.0), max_steps=300)
@@ -63,6 +63,31 @@ def test_the_rules_go_to_learned_players_and_to_scripted_ones_only_with_opponent
     assert nsrl_agents((None, bt), side_a=1, opponent_nsrl=True) == ["player_1", "player_0"]
     assert nsrl_agents((policy, None), side_a=0, opponent_nsrl=False) == ["player_0", "player_1"]  # mirror, snapshot
     assert nsrl_agents((bt, RandomPlayer()), side_a=0, opponent_nsrl=False) == []  # the BT calibration
+
+
+def test_the_depth_image_is_rendered_for_the_players_that_read_it_and_for_every_agent_in_a_replay(arena, tmp_path):
+    bt, policy = BTPlayer("bt_easy"), object()  # a player without reads_depth = False looks at the image
+    assert depth_agents((None, bt), side_a=1) == ["player_1"]
+    assert depth_agents((bt, policy), side_a=1) == ["player_0"]
+    assert depth_agents((bt, RandomPlayer()), side_a=0) == []
+    assert depth_agents((bt, RandomPlayer()), side_a=0, everyone=True) == ["player_0", "player_1"]
+
+    seen = {}
+
+    def blank_depth(lanes, lane, infos):
+        playing = lanes.playing[lane]
+        for k in (A, B):
+            seen.setdefault((playing.names[k], playing.spec.side_a), set()).add(
+                bool(playing.observations[playing.agents[k]]["depth"].any()))
+
+    play_matches(lambda: BTPlayer("bt_easy"), RandomPlayer, seeds=[0, 1], arena=arena, on_step=blank_depth)
+    assert set().union(*seen.values()) == {False}  # neither player reads it: neither image is drawn
+    seen.clear()
+    play_matches(lambda: BTPlayer("bt_easy"), RandomPlayer, seeds=[0, 1], arena=arena, on_step=blank_depth,
+                 replays=tmp_path)
+    assert True in set().union(*seen.values())  # recorded: both views are drawn for the replay
+    with pytest.raises(ValueError, match="depth_agents' to decide, from the players"):
+        play_matches(RandomPlayer, RandomPlayer, seeds=[0], arena=arena, reset_options={"depth_agents": []})
 
 
 def test_training_evaluation_and_nsrl_vs_rl_give_the_rules_to_the_same_players(monkeypatch):
