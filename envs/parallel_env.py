@@ -162,7 +162,7 @@ class ArenaParallelEnv(ParallelEnv):
                         intel_ping_s=intel_ping_s, penalty_scale=float(penalty_scale))
         self._np_random = rng
         self.agents = list(self.possible_agents)
-        return self._observations(), {a: self._info(i, None) for i, a in enumerate(self.agents)}
+        return self._observations(), self._infos(None)
 
     def _check_agents(self, option: str, agents: Any, meaning: str) -> None:
         if (isinstance(agents, (str, bytes)) or not isinstance(agents, (list, tuple, set, frozenset))
@@ -186,7 +186,7 @@ class ArenaParallelEnv(ParallelEnv):
             {a: float(rewards[i]) for i, a in enumerate(names)},
             {a: done for a in names},
             {a: trunc for a in names},
-            {a: self._info(i, winner) for i, a in enumerate(names)},
+            self._infos(winner),
         )
         if done or trunc:
             self.agents = []
@@ -252,25 +252,31 @@ class ArenaParallelEnv(ParallelEnv):
                  "depth": c.depth.copy(), "lidar": c.lidar.copy(), "head_masks": c.masks.copy()}
         return {agent: {key: value[i] for key, value in parts.items()} for i, agent in enumerate(self.agents)}
 
-    def _info(self, i: int, winner: int | None) -> dict[str, Any]:
-        """Per-step facts for measurement, as fixed-shape numbers (TorchRL turns
-        every info key into a spec): see INFO_KEYS."""
+    def _infos(self, winner: int | None) -> dict[str, dict[str, Any]]:
+        """Per-step facts for measurement, by agent, as fixed-shape numbers (TorchRL turns every info key
+        into a spec): see INFO_KEYS. Fresh arrays, each built once for both agents."""
         c = self.core
-        n = int(c.n_shots[i])
-        shots = c.shots[i].astype(np.float32)
-        shots[n:] = 0.0
-        return {
-            "reward_terms": c.reward_terms[i].astype(np.float32),
-            "position": c.state[i, :3].astype(np.float32),
-            "health": float(c.state[i, S_HEALTH]),
-            "ammo": int(c.state[i, S_MAG]),
-            "region": c.region,
-            "shots": shots,
-            "num_shots": n,
-            "hits": _hits_by_part(shots[:n]),
+        counts = c.n_shots.tolist()
+        shots = np.zeros(c.shots.shape, np.float32)
+        for i, n in enumerate(counts):
+            if n:  # most steps: no round fired
+                shots[i, :n] = c.shots[i, :n]
+        terms = c.reward_terms.astype(np.float32)
+        positions = c.state[:, :3].astype(np.float32)
+        health, ammo = c.state[:, S_HEALTH].tolist(), c.state[:, S_MAG].tolist()
+        region, won = c.region, -1 if winner is None else winner
+        return {agent: {
+            "reward_terms": terms[i],
+            "position": positions[i],
+            "health": health[i],
+            "ammo": int(ammo[i]),
+            "region": region,
+            "shots": shots[i],
+            "num_shots": counts[i],
+            "hits": _hits_by_part(shots[i, :counts[i]]),
             "kill": winner == i,
-            "winner": -1 if winner is None else winner,
-        }
+            "winner": won,
+        } for i, agent in enumerate(self.agents)}
 
     def render(self):
         if self.render_mode is None:
@@ -288,6 +294,8 @@ class ArenaParallelEnv(ParallelEnv):
 
 def _hits_by_part(shots: np.ndarray) -> np.ndarray:
     """Rounds that hit each body part (PART_NAMES order) this step."""
+    if not len(shots):  # most steps: no round fired
+        return np.zeros(len(PART_NAMES), np.int64)
     parts = shots[:, 6]
     return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 

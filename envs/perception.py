@@ -12,7 +12,7 @@ from numba import njit
 from envs import spaces as sp
 from envs.body import _blocked_at, _clip, _wrap, body_parts, eye_position, ground_at, part_in_sight
 from envs.layout import *  # noqa: F403 (the state layout is every kernel's vocabulary)
-from envs.raycast import depth_column, lidar_ray, line_of_sight, ray_disc
+from envs.raycast import depth_column, lidar_ray, lidar_start_level, line_of_sight, ray_disc
 
 
 @njit(cache=True)
@@ -88,13 +88,14 @@ def _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, L, l
     lz = z + STEP_LIFT_LIDAR
     lr = prm[P_LIDAR_RANGE]
     cyaw, syaw = math.cos(yaw), math.sin(yaw)
+    start = lidar_start_level(tops, levels, cs, x, y, lz)
     for i in range(sp.LIDAR_RAYS):
         dx = LIDAR_DIRS[i, 0] * cyaw - LIDAR_DIRS[i, 1] * syaw
         dy = LIDAR_DIRS[i, 0] * syaw + LIDAR_DIRS[i, 1] * cyaw
         od = -1.0
         if st[b, S_ALIVE] > 0 and parts[PART_HEAD, 3] > lz and parts[PART_LEGS, 2] < lz:
             od = ray_disc(x, y, dx, dy, tcx, tcy, 0.3)
-        d, kd, ht = lidar_ray(tops, levels, ceiling, kind, cs, x, y, dx, dy, lz, lr, od)
+        d, kd, ht = lidar_ray(tops, levels, ceiling, kind, cs, x, y, dx, dy, lz, lr, od, start)
         ldist[i], lkind[i] = d, kd
         lheight[i] = ht - ground_at(ground, cs, x + dx * d, y + dy * d) if kd > 0 else 0.0
         L[i, 0] = min(d / lr, 1.0)

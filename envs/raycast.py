@@ -330,18 +330,30 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
 
 
 @njit(cache=True)
-def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d):
-    """Walk a horizontal ray at height z. Returns (distance, kind, top height);
-    kind is the obstacle kind (0 for bare ground), -1 for the opponent (when
-    its body is crossed at ``opp_d`` before anything else) and -2 for nothing
-    within range."""
+def lidar_start_level(tops, levels, cs0, x, y, z):
+    """The coarsest level whose cell holding (x, y) lies wholly below height z (0 when none does): where
+    every horizontal ray at z from (x, y) may start its walk. A ray from the top level would step down
+    through the same cells first, as every one of the ring's rays would."""
+    for level in range(PYRAMID_LEVELS - 1, 0, -1):
+        cs, base, ny, nx = _level(levels, level, cs0)
+        ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny or tops[base + iy * nx + ix] <= z:
+            return level
+    return 0
+
+
+@njit(cache=True)
+def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d, start_level):
+    """Walk a horizontal ray at height z from ``start_level`` (``lidar_start_level``). Returns (distance,
+    kind, top height); kind is the obstacle kind (0 for bare ground), -1 for the opponent (when its body
+    is crossed at ``opp_d`` before anything else) and -2 for nothing within range."""
     top_level = PYRAMID_LEVELS - 1
     roofs = ceiling.shape[1] > 1  # a map without roofs passes NO_ROOFS
     inv_dx, inv_dy = _inverse(dx), _inverse(dy)
     step_x, step_y = (1 if inv_dx > 0.0 else -1), (1 if inv_dy > 0.0 else -1)
     last_x, last_y = (1 if inv_dx > 0.0 else 0), (1 if inv_dy > 0.0 else 0)
     adx, ady = abs(inv_dx), abs(inv_dy)
-    level = top_level
+    level = start_level
     cs, base, ny, nx = _level(levels, level, cs0)
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
