@@ -115,59 +115,110 @@ def known_threat(st, a):
     return known_t > NEVER / 2, kx, ky, kz
 
 
+# Indoor cover: spots on a lattice under every roof low enough to be a room's (a wood's canopy is higher, and
+# hides from above only), preferred to cover outside by this many metres of way: walls on every side and a
+# roof overhead, where cover behind an obstacle hides from one direction.
+ROOM_ROOF_BELOW_M = 4.0
+INDOOR_SPACING_M = 2.5
+INDOOR_INSET_M = 1.0
+INDOOR_PREFERENCE_M = 8.0
+COVER_SEARCH_M = 30.0  # cover farther than this is not looked for
+
+
+def indoor_spots(roofs: np.ndarray, blocked: np.ndarray, unreachable: np.ndarray, cs: float) -> np.ndarray:
+    """Where a body may crouch under a room's roof: ``(K, 2)`` points (x, y) on a lattice inside every roof
+    lower than ROOM_ROOF_BELOW_M, on walkable cells of the map's connected piece (``unreachable`` False)."""
+    spots = []
+    for cx, cy, hl, hw, yaw, lo, _ in np.asarray(roofs, np.float64).reshape(-1, 7):
+        if lo >= ROOM_ROOF_BELOW_M:
+            continue
+        c, s = math.cos(yaw), math.sin(yaw)
+        for a in _lattice(hl):
+            for b in _lattice(hw):
+                x, y = cx + a * c - b * s, cy + a * s + b * c
+                if not _blocked_at(blocked, cs, x, y) and not _blocked_at(unreachable, cs, x, y):
+                    spots.append((x, y))
+    return np.array(spots, np.float64).reshape(-1, 2)
+
+
+def _lattice(half: float) -> np.ndarray:
+    """Offsets along one side of a roof: every INDOOR_SPACING_M, centred, INDOOR_INSET_M clear of its edges."""
+    n = max(0, int((2.0 * (half - INDOOR_INSET_M)) // INDOOR_SPACING_M))
+    return (np.arange(n + 1) - 0.5 * n) * INDOOR_SPACING_M
+
+
 @njit(cache=True)
-def _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, ldist, lkind):
-    """Cover from the threat (S_COVER_*): just behind the nearest obstacle of
-    each lidar sector, hidden from the last known position when the line from
-    there to the threat is blocked within 10 m; the nearest such spot."""
+def _hidden(top, ceiling, ground, cs, cx, cy, kx, ky, tz):
+    """A crouched body at (cx, cy) is hidden from a threat at (kx, ky), eye height tz: the lines toward it
+    from the body's eye and its silhouette edges (a torso's radius to either side) are blocked within 10 m
+    (every surface point hidden, as ``part_point`` samples them)."""
+    ux, uy = kx - cx, ky - cy
+    un = math.sqrt(ux * ux + uy * uy)
+    if un < 1e-6:
+        return False
+    ux, uy = ux / un, uy / un
+    cz = ground_at(ground, cs, cx, cy) + EYE_HEIGHT[ST_CROUCH]
+    reach = min(10.0, un)
+    tzz = cz + (tz - cz) * reach / un
+    for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
+        sx, sy = cx - uy * side, cy + ux * side
+        if line_of_sight(top, ceiling, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, ldist, lkind, indoor):
+    """Cover from the threat (S_COVER_*): the nearest spot hidden from the last known position (``_hidden``)
+    of those just behind the nearest obstacle of each lidar sector and, counted INDOOR_PREFERENCE_M nearer,
+    of the ``indoor`` spots under rooms' roofs that a straight line at knee height reaches (from inside, or
+    through the door: not through a wall or a window, nor round the house by a way that may cross the
+    threat's sight)."""
     x, y = st[a, S_X], st[a, S_Y]
     yaw = st[a, S_YAW]
     lr = prm[P_LIDAR_RANGE]
     per_sector = sp.LIDAR_RAYS // sp.COVER_SECTORS
     known, kx, ky, kz = known_threat(st, a)
     st[a, S_COVER_FOUND] = 0.0
-    if known:
-        best_c = math.inf
-        tz = kz + EYE_HEIGHT[ST_STAND]
-        for s in range(sp.COVER_SECTORS):
-            sd, si = lr, -1
-            for i in range(s * per_sector, (s + 1) * per_sector):
-                if lkind[i] > 0 and ldist[i] < sd:
-                    sd, si = ldist[i], i
-            if si < 0 or sd > 30.0:
-                continue
-            ang = yaw + LIDAR_ANGLES[si]
-            hx, hy = x + math.cos(ang) * sd, y + math.sin(ang) * sd
-            ux, uy = kx - hx, ky - hy
-            un = math.sqrt(ux * ux + uy * uy)
-            if un < 1e-6:
-                continue
-            ux, uy = ux / un, uy / un
-            cx, cy = hx - ux * 1.0, hy - uy * 1.0
-            if _blocked_at(blocked, cs, cx, cy):
-                continue
-            cz = ground_at(ground, cs, cx, cy) + EYE_HEIGHT[ST_CROUCH]
-            reach = min(10.0, un + 1.0)
-            tzz = cz + (tz - cz) * reach / (un + 1.0)
-            # hidden means every surface point hidden (part_point): the crouched body's silhouette edges too,
-            # a torso's radius to either side of the line to the threat
-            exposed = False
-            for side in (0.0, -PARTS[ST_CROUCH, PART_TORSO, 2], PARTS[ST_CROUCH, PART_TORSO, 2]):
-                sx, sy = cx - uy * side, cy + ux * side
-                if line_of_sight(top, ceiling, cs, sx, sy, cz, sx + ux * reach, sy + uy * reach, tzz):
-                    exposed = True
-                    break
-            if exposed:
-                continue
-            cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
-            if cd < best_c:
-                best_c = cd
-                st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+    if not known:
+        return
+    best_c = math.inf
+    tz = kz + EYE_HEIGHT[ST_STAND]
+    for s in range(sp.COVER_SECTORS):
+        sd, si = lr, -1
+        for i in range(s * per_sector, (s + 1) * per_sector):
+            if lkind[i] > 0 and ldist[i] < sd:
+                sd, si = ldist[i], i
+        if si < 0 or sd > COVER_SEARCH_M:
+            continue
+        ang = yaw + LIDAR_ANGLES[si]
+        hx, hy = x + math.cos(ang) * sd, y + math.sin(ang) * sd
+        ux, uy = kx - hx, ky - hy
+        un = math.sqrt(ux * ux + uy * uy)
+        if un < 1e-6:
+            continue
+        cx, cy = hx - ux / un, hy - uy / un  # a metre behind the obstacle, seen from the threat
+        if _blocked_at(blocked, cs, cx, cy) or not _hidden(top, ceiling, ground, cs, cx, cy, kx, ky, tz):
+            continue
+        cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
+        if cd < best_c:
+            best_c = cd
+            st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+    knee = st[a, S_Z] + 0.5
+    for i in range(indoor.shape[0]):
+        cx, cy = indoor[i, 0], indoor[i, 1]
+        cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
+        if cd > COVER_SEARCH_M or cd - INDOOR_PREFERENCE_M >= best_c:
+            continue
+        if (line_of_sight(top, ceiling, cs, x, y, knee, cx, cy, ground_at(ground, cs, cx, cy) + 0.5)
+                and _hidden(top, ceiling, ground, cs, cx, cy, kx, ky, tz)):
+            best_c = cd - INDOOR_PREFERENCE_M
+            st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
 
 
 @njit(cache=True)
 def sense_kernel(st, prm, tops, levels, ceiling, kind, top, ground, blocked, cs, depth, depth_on, lidar, lidar_kind,
-                 lidar_dist_height, column_dirs):
+                 lidar_dist_height, column_dirs, indoor):
     """Cast every agent's rays: the depth image (of the agents with ``depth_on``), the lidar ring (with
     each ray's hit kept for the env vector), and the cover they show."""
     parts = np.empty((3, 5))
@@ -181,4 +232,4 @@ def sense_kernel(st, prm, tops, levels, ceiling, kind, top, ground, blocked, cs,
                           roof_d)
         _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, lidar[a], lidar_dist_height[a, 0],
                     lidar_kind[a], lidar_dist_height[a, 1])
-        _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a])
+        _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, lidar_dist_height[a, 0], lidar_kind[a], indoor)

@@ -42,7 +42,7 @@ from envs.body import (BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fi
 from envs.combat import AIM_PRIORITY, _angle_to_target
 from envs.dynamics import NAV_STALL_STEPS, step_kernel
 from envs.observation import observe_kernel
-from envs.perception import perceive_kernel, sense_kernel
+from envs.perception import indoor_spots, perceive_kernel, sense_kernel
 from envs.rewards import _aim_angle, reward_kernel
 
 # -- numba's cache knows only each function's own file ---------------------------
@@ -94,14 +94,16 @@ _MAP_GRIDS: "weakref.WeakKeyDictionary[ArenaMap, tuple]" = weakref.WeakKeyDictio
 
 
 def _map_grids(arena_map: ArenaMap) -> tuple:
-    """(pyramid tops, pyramid levels, obstacle height 2 m, ground 2 m, spawnable) of the map, cached per map
-    object. Spawnable cells are the walkable ones of the map's largest connected piece: a match never starts
-    in a pocket the other side cannot reach (a hilltop ringed by cliffs)."""
+    """(pyramid tops, pyramid levels, obstacle height 2 m, ground 2 m, not spawnable, indoor cover spots) of the
+    map, cached per map object. Spawnable cells are the walkable ones of the map's largest connected piece: a
+    match never starts in a pocket the other side cannot reach (a hilltop ringed by cliffs)."""
     grids = _MAP_GRIDS.get(arena_map)
     if grids is None:
         tops, levels = build_pyramid(arena_map.top, arena_map.ceiling)
         # (left writeable: numba compiles read-only arrays as another type; nothing writes them)
-        grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4), ~reachable(arena_map))
+        no_spawn = ~reachable(arena_map)
+        indoor = indoor_spots(arena_map.roofs, arena_map.blocked, no_spawn, arena_map.cell_size)
+        grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4), no_spawn, indoor)
         _MAP_GRIDS[arena_map] = grids
     return grids
 
@@ -114,7 +116,8 @@ class ArenaCore:
         self.map = arena_map
         cs = arena_map.cell_size
         self.cell_size = cs
-        self.tops, self.levels, self.obstacle_height_2m, self.ground_2m, self._no_spawn = _map_grids(arena_map)
+        (self.tops, self.levels, self.obstacle_height_2m, self.ground_2m, self._no_spawn,
+         self.indoor_spots) = _map_grids(arena_map)
         # the roof grid, or for a map without roofs the one-cell NO_ROOFS that lets the walks skip it
         self.ceiling = arena_map.ceiling if len(arena_map.roofs) else NO_ROOFS
         self.regions = spawn_regions(arena_map.width, arena_map.height)
@@ -458,7 +461,7 @@ class ArenaCore:
         m = self.map
         sense_kernel(self.state, self.params, self.tops, self.levels, self.ceiling, m.kind, m.top, m.ground, m.blocked,
                      self.cell_size, self.depth, self.depth_on, self.lidar, self.lidar_kind, self.lidar_dist_height,
-                     self.column_dirs)
+                     self.column_dirs, self.indoor_spots)
         observe_kernel(self.state, self.world, self.params, m.top, self.ceiling, m.ground, m.blocked, self.obstacle_height_2m,
                        self.ground_2m, self.cell_size, self.track, self.prev_action, self.regions, self.basic,
                        self.opponent, self.env, self.masks, self.config.max_steps, self.lidar_kind,

@@ -245,3 +245,50 @@ def test_bodies_inside_houses_never_end_a_step_in_a_wall_or_the_roof(settled):
             assert not arena_map.blocked[iy, ix]
             sim.body_parts(core.state, 0, parts)
             assert parts[sim.PART_HEAD, 3] < arena_map.ceiling[0, iy, ix]  # the head stays under the roof
+
+
+def _cover_for(arena_map, me, threat):
+    """Agent 0's cover from agent 1, both spawned facing each other."""
+    env = parallel_env(arena_map=arena_map, map_size=(60.0, 40.0), max_steps=50)
+    toward = math.atan2(threat[1] - me[1], threat[0] - me[0])
+    env.reset(seed=0, options={"spawn": [(*me, toward), (*threat, toward + math.pi)]})
+    st = env.core.state
+    assert st[0, sim.S_VISIBLE] > 0  # the threat is known: it is in sight
+    return (st[0, sim.S_COVER_X], st[0, sim.S_COVER_Y]) if st[0, sim.S_COVER_FOUND] > 0 else None
+
+
+def test_cover_from_a_threat_outside_is_found_under_the_roof_through_the_door():
+    """A room hides from every side and from above: cover is looked for there too, among the spots a straight
+    walk reaches (through the door, not through a wall or a window), and preferred."""
+    m = house_map()
+    me, threat = (30.0, 14.0), (45.0, 5.0)  # at the door, the threat off to the south-east
+    cover = _cover_for(m, me, threat)
+    assert cover is not None
+    x, y = cover
+    assert 24.0 < x < 36.0 and 16.0 < y < 24.0 and m.ceiling[0, int(y / 0.5), int(x / 0.5)] < 3.0  # indoors
+    assert not sight(m, (*threat, 1.62), (x, y, sim.EYE_HEIGHT[sim.ST_CROUCH]))  # hidden there, crouched
+    assert sight(m, (*me, 0.5), (x, y, 0.5))  # and walked to in a straight line
+    assert _cover_for(house_map(roofs=np.zeros((0, 7))), me, threat) is None  # walls alone: nothing found
+
+
+def test_a_hurt_bt_runs_into_the_house_and_takes_cover_there():
+    from league.players import BTPlayer
+
+    def final_position(arena_map):
+        env = parallel_env(arena_map=arena_map, map_size=(60.0, 40.0), max_steps=200)
+        obs, _ = env.reset(seed=0, options={"spawn": [(30.0, 14.0, -0.5), (45.0, 5.0, 2.5)]})
+        bt = BTPlayer("bt_hard")
+        bt.play_in(env.config)
+        bt.reset(0)
+        st, world = env.core.state, env.core.world
+        for _ in range(40):
+            st[0, sim.S_HEALTH], st[0, sim.S_LAST_HIT_TAKEN_T] = 30.0, world[sim.W_TIME]  # hit, and hurt
+            obs, *_ = env.step({"player_0": bt.act(obs["player_0"]), "player_1": np.array(sp.NOOP_ACTION)})
+            if not env.agents:  # (in the open it fights, and may win)
+                break
+        return st[0, sim.S_X], st[0, sim.S_Y], bt.active_branch
+
+    x, y, branch = final_position(house_map())
+    assert 24.0 < x < 36.0 and 16.5 < y < 23.5 and branch == "Take cover when hurt"
+    x, y, branch = final_position(house_map(roofs=np.zeros((0, 7))))
+    assert not (16.5 < y < 23.5)  # without a roof the house's walls are no room to hide in
