@@ -58,7 +58,7 @@ WALL_HALF_M = 0.15
 ROOM_HEIGHT_M = 3.0
 ROOF_UNDERSIDE_M = 2.7
 DOOR_WIDTH_M = 3.2
-WINDOW_SILL_M = 1.0
+WINDOW_SILL_M = 1.15  # above a crouched head (1.08 m): a window is cover to duck behind between shots
 ROAD_MAX_GRADE = math.tan(math.radians(12.0))
 _ROUTE_CELL = 4.0  # metres per cell of the road-routing grid
 

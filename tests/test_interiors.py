@@ -22,15 +22,16 @@ from conftest import box
 
 STEP_M = 0.01
 # One house on flat ground: 12 x 8 m, walls 0.3 m thick and 3 m tall, a roof from 2.7 to 3 m over it all;
-# a door (2.6 m) in the south wall, a window (sill 1 m) in the east wall and one in the north wall.
+# a door (2.6 m) in the south wall, a window (sill 1.15 m, as the settled map's) in the east wall and one in the
+# north wall.
 HOUSE = [
     box("building", 26.3, 16.15, 2.3, 0.15, 3.0), box("building", 33.7, 16.15, 2.3, 0.15, 3.0),  # south, door 28.7-31.3
     box("building", 26.5, 23.85, 2.5, 0.15, 3.0), box("building", 33.5, 23.85, 2.5, 0.15, 3.0),  # north, window 29-31
-    box("building", 30.0, 23.85, 1.0, 0.15, 1.0),                                                  # its sill
+    box("building", 30.0, 23.85, 1.0, 0.15, 1.15),                                                 # its sill
     box("building", 24.15, 20.0, 3.7, 0.15, 3.0, yaw=math.pi / 2),                                 # west, whole
     box("building", 35.85, 17.6, 1.4, 0.15, 3.0, yaw=math.pi / 2),                                 # east, window 19-21
     box("building", 35.85, 22.4, 1.4, 0.15, 3.0, yaw=math.pi / 2),
-    box("building", 35.85, 20.0, 1.0, 0.15, 1.0, yaw=math.pi / 2),                                 # its sill
+    box("building", 35.85, 20.0, 1.0, 0.15, 1.15, yaw=math.pi / 2),                                # its sill
 ]
 ROOF = [[30.0, 20.0, 6.0, 4.0, 0.0, 2.7, 3.0]]
 
@@ -292,3 +293,24 @@ def test_a_hurt_bt_runs_into_the_house_and_takes_cover_there():
     assert 24.0 < x < 36.0 and 16.5 < y < 23.5 and branch == "Take cover when hurt"
     x, y, branch = final_position(house_map(roofs=np.zeros((0, 7))))
     assert not (16.5 < y < 23.5)  # without a roof the house's walls are no room to hide in
+
+
+def test_behind_a_window_bt_hard_rises_to_fire_and_ducks_out_of_sight_between_bursts():
+    """A window's sill is cover a crouched body hides behind: bt_hard (a level that peeks) fights from it,
+    standing to fire through the window and crouching out of the target's sight between bursts."""
+    from league.players import BTPlayer
+
+    harmless = {f"damage_{part}": 0.01 for part in ("head", "torso", "legs")}  # the target lives on
+    env = parallel_env(arena_map=house_map(), map_size=(60.0, 40.0), max_steps=200, combatant=harmless)
+    obs, _ = env.reset(seed=0, options={"spawn": [(34.8, 20.0, 0.0), (52.0, 20.0, math.pi)]})
+    bt = BTPlayer("bt_hard")
+    bt.play_in(env.config)
+    bt.reset(0)
+    st, fired, ducked_seen = env.core.state, 0, []
+    for _ in range(40):
+        obs, *_ = env.step({"player_0": bt.act(obs["player_0"]), "player_1": np.array(sp.NOOP_ACTION)})
+        if st[0, sim.S_POSTURE] == sim.ST_CROUCH:
+            ducked_seen.append(bool(st[1, sim.S_VISIBLE]))
+        else:
+            fired += int(env.core.n_shots[0])
+    assert fired > 0 and ducked_seen and not any(ducked_seen)
