@@ -7,7 +7,7 @@ curriculum's evaluation rounds, the experiments' measurements) plays through
 
 The goal of issue 15 is 2,000 match-steps/s or more, through lane batching.
 
-    python benchmarks/evaluate.py                       # an untrained default policy, about a minute
+    python benchmarks/evaluate.py                       # an untrained default policy, about two minutes
     python benchmarks/evaluate.py --matches 16 --lanes 16 --max-steps 200
 """
 
@@ -33,8 +33,8 @@ from models.policy import build_policy  # noqa: E402
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python benchmarks/evaluate.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--matches", type=int, default=8)
-    parser.add_argument("--lanes", type=int, default=8)
+    parser.add_argument("--matches", type=int, default=32)
+    parser.add_argument("--lanes", type=int, default=32)
     parser.add_argument("--max-steps", type=int, default=300, help="match timeout in decisions")
     parser.add_argument("--model", default="default", help="model preset (conf/model)")
     args = parser.parse_args()

@@ -28,7 +28,10 @@ from league.players import PLAYER_CHOICES, PlayerFactory, make_player_factory, p
 from league.runs import RunError, run_config
 
 
-EVAL_LANES = 8  # matches side by side: a policy player's inference batched across them
+# Matches side by side: a policy player's inference batched across them, the arena's steps and the BT's ticks
+# one after another. On 2 cores, a default policy against bt_easy: 8 lanes about 420 match-steps/s, 32 lanes
+# 730-960 (benchmarks/evaluate.py).
+EVAL_LANES = 32
 
 
 def evaluate_player(player: PlayerFactory, opponent: PlayerFactory, matches: int, seed: int = 0,
@@ -92,11 +95,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="default: a run's own, else 1500")
     parser.add_argument("--plot", default=None, help="with a run directory: write the win-rate curve here "
                         "(and into the run's tensorboard)")
+    parser.add_argument("--lanes", type=int, default=EVAL_LANES,
+                        help="matches played side by side, a policy's inference batched across them (results "
+                             "of a sampling policy depend on it: one random stream per network)")
     parser.add_argument("--replays", default=None, metavar="DIR",
                         help="save every match's replay here (a run directory: one folder per checkpoint)")
     args = parser.parse_args(argv)
     if args.matches < 1:
         parser.error("--matches must be at least 1")
+    if args.lanes < 1:
+        parser.error("--lanes must be at least 1")
     import torch
 
     # one thread per process, as training's workers: with torch's default threads a policy's small
@@ -120,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
         for frames, player in run_checkpoints(run_dir):
             replays = None if args.replays is None else Path(args.replays) / f"frames_{frames}"
             results = evaluate_player(player, opponent, args.matches, args.seed, arena=arena, replays=replays,
-                                      opponent_nsrl=trained.league.opponent_nsrl)
+                                      opponent_nsrl=trained.league.opponent_nsrl, lanes=args.lanes)
             print(describe(f"{run_dir.name} at {frames} frames", results), flush=True)
             curve.append((frames, results.wins + 0.5 * results.draws, results.matches))
         if not curve:
@@ -139,7 +147,8 @@ def main(argv: list[str] | None = None) -> None:
     arena = make_config(trained_in, **overrides) if trained_in is not None else \
         make_config(**{"max_steps": 1500, **overrides})
     results = evaluate_player(player, opponent, args.matches, args.seed, arena=arena, replays=args.replays,
-                              opponent_nsrl=True if trained is None else trained.league.opponent_nsrl)
+                              opponent_nsrl=True if trained is None else trained.league.opponent_nsrl,
+                              lanes=args.lanes)
     where = "its run's arena: " if trained_in is not None else ""
     print(describe(f"{args.player} vs {args.opponent}", results) + f", in {where}{arena.map_size[0]:.0f} x "
           f"{arena.map_size[1]:.0f} m, {arena.max_steps}-step matches")

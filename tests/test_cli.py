@@ -165,6 +165,8 @@ def test_league_evaluate_names_a_misspelt_opponent_or_option(trained_run):
     assert code == 2 and "unrecognized arguments: --matchs 4 (did you mean `--matches`?)" in output
     code, output = _run("league.evaluate", f"policy:{trained_run[0] / 'nowhere'}", timeout=60)
     assert code == 2 and "no such file or run directory" in output and "Traceback" not in output
+    code, output = _run("league.evaluate", "bt_easy", "--lanes", "0", timeout=60)
+    assert code == 2 and "--lanes must be at least 1" in output
 
 
 def test_league_evaluate_plays_a_runs_newest_weights_in_the_runs_arena(trained_run):
