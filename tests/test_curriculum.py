@@ -191,7 +191,8 @@ def test_the_match_env_resets_the_arena_with_the_matchup_options():
     resets = []
     for arena in env.pool.arenas:
         def record(seed=None, options=None, reset=arena.reset):
-            resets.append({k: v for k, v in options.items() if k != "nsrl_agents"})  # (league.match decides those)
+            # (league.match decides who gets the rules and whose depth image is drawn)
+            resets.append({k: v for k, v in options.items() if k not in ("nsrl_agents", "depth_agents")})
             return reset(seed=seed, options=options)
 
         arena.reset = record
