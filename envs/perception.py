@@ -204,16 +204,18 @@ def _find_cover(st, prm, top, ceiling, ground, blocked, cs, a, ldist, lkind, ind
         if cd < best_c:
             best_c = cd
             st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+    if indoor.shape[0] == 0:
+        return
+    # the indoor spots that would beat the best so far, nearest first: the first that serves is the best
+    dist = np.sqrt((indoor[:, 0] - x) ** 2 + (indoor[:, 1] - y) ** 2)
+    near = np.nonzero(dist < min(COVER_SEARCH_M, best_c + INDOOR_PREFERENCE_M))[0]
     knee = st[a, S_Z] + 0.5
-    for i in range(indoor.shape[0]):
+    for i in near[np.argsort(dist[near])]:
         cx, cy = indoor[i, 0], indoor[i, 1]
-        cd = math.sqrt((cx - x) ** 2 + (cy - y) ** 2)
-        if cd > COVER_SEARCH_M or cd - INDOOR_PREFERENCE_M >= best_c:
-            continue
         if (line_of_sight(top, ceiling, cs, x, y, knee, cx, cy, ground_at(ground, cs, cx, cy) + 0.5)
                 and _hidden(top, ceiling, ground, cs, cx, cy, kx, ky, tz)):
-            best_c = cd - INDOOR_PREFERENCE_M
             st[a, S_COVER_X], st[a, S_COVER_Y], st[a, S_COVER_FOUND] = cx, cy, 1.0
+            return
 
 
 @njit(cache=True)
