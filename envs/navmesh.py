@@ -18,6 +18,7 @@ points. The mesh is cached on disk per map content hash.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import logging
 import math
@@ -93,10 +94,7 @@ class Navmesh:
     def sharing_mesh(self) -> "Navmesh":
         """Another navmesh over the same triangles, grids and components (read only, shared), with its own
         query scratch: what each arena of one map needs."""
-        other = object.__new__(type(self))
-        other.triangles, other.neighbours, other.component = self.triangles, self.neighbours, self.component
-        other.width, other.height, other.cell_size = self.width, self.height, self.cell_size
-        other.triangle_grid = self.triangle_grid
+        other = copy.copy(self)  # shallow: the mesh's arrays are shared
         other._new_scratch()
         return other
 
