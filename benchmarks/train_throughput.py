@@ -125,7 +125,7 @@ MODES = {
     "sync": [],
     # One worker of 32 lanes (a batch of 4,096 frames, as sync's 2 x 16): on 2 cores it collects on one
     # while the learner learns on the other.
-    "async": ["algo=impala", "collector.workers=1", "collector.lanes=32"],
+    "async": ["algo=impala", "collector=async"],
     "ray": ["collector=ray", "collector.ray_num_cpus=2"],
 }
 
