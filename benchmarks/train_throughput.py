@@ -123,8 +123,7 @@ def train_rate(updates: int, overrides: list[str]) -> dict[str, float]:
 # mode -> config overrides of its end-to-end run.
 MODES = {
     "sync": [],
-    # One worker of 32 lanes (a batch of 4,096 frames, as sync's 2 x 16): on 2 cores it collects on one
-    # while the learner learns on the other.
+    # conf/collector/async.yaml: one worker of 32 lanes, the same 4,096-frame batches as sync's 2 x 16
     "async": ["algo=impala", "collector=async"],
     "ray": ["collector=ray", "collector.ray_num_cpus=2"],
 }
