@@ -2,26 +2,26 @@
 roads between them, fields, woods, rocky slopes, ridges of 30-60 m and a ravine crossed at bridges and
 fords.
 
-The result is an ordinary :class:`~envs.arena_map.ArenaMap` (ground plus obstacles, the file format of
-``docs/map_format.md``): everything here is a way of choosing those two arrays, so every reader of a map
+The result is an ordinary :class:`~envs.arena_map.ArenaMap` (ground, obstacles and roofs, the file format
+of ``docs/map_format.md``): everything here is a way of choosing those arrays, so every reader of a map
 (the kernels, the navmesh, the renderer, the BTs) takes a settled map as it is.
 
 The order of the work matters, because each layer constrains the next:
 
-1. the plan: settlement sites (one per spawn region, kept off the ravine), the ravine's course and its
-   crossings;
+1. the plan: settlement sites (one per spawn region, kept off the ravine; a hamlet of one street where
+   the regions are too small for a village, as on quickstart's 200 x 160 m arena), the ravine's course
+   and its crossings;
 2. the relief, damped to level ground round the settlements and down to a valley floor along the
    ravine's course;
-3. roads, routed between the settlements over the relief (a least-cost walk that keeps to gentle
+3. roads (not between hamlets, a short walk apart), routed between the settlements over the relief (a least-cost walk that keeps to gentle
    grades and crosses the ravine's course only at a bridge), then graded into the ground; then the
    ravine cut into the valley floor, with fords and bridges where the plan put them;
-4. obstacles: streets and roads are kept clear, then lots along the streets (houses, and compounds
-   whose walls enclose a yard with a gate on the street), bridge railings, fenced and walled fields,
-   woods, rocks on the slopes, crates.
+4. obstacles: streets and roads are kept clear, then lots along the streets (houses, most with rooms
+   under a roof, and compounds whose walls enclose a yard with a gate on the street), bridge railings,
+   fenced and walled fields, woods under a canopy, rocks on the slopes, crates.
 
 The same arguments give the same map bit for bit. The default map's figures are in the README
-(``python -m envs --stats --terrain settled``). Not yet here (issue "A map worth fighting in"): rooms
-under roofs and canopy, which need a ceiling layer in the grid.
+(``python -m envs --stats --terrain settled``).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from numba import njit
 from envs import arena_map as am
 from envs.config import MAX_MAP_KNOB
 from envs.arena_map import (KIND_BUILDING, KIND_CRATE, KIND_FENCE, KIND_LOW_WALL, KIND_ROCK, KIND_TREE, KIND_WALL,
-                            MAX_SLOPE_DEG, ArenaMap, _Placer, spawn_regions)
+                            MAX_SLOPE_DEG, _CLEARANCE, ArenaMap, _Placer, spawn_regions)
 from envs.navmesh import _heap_pop, _heap_push  # the navmesh's binary heap, for the roads' walk
 
 # Named knobs (each multiplies its part of the map; 0 leaves it out), in [0, MAX_MAP_KNOB].
@@ -60,6 +60,13 @@ ROOF_UNDERSIDE_M = 2.7
 DOOR_WIDTH_M = 3.2
 WINDOW_SILL_M = 1.15  # above a crouched head (1.08 m): a window is cover to duck behind between shots
 ROAD_MAX_GRADE = math.tan(math.radians(12.0))
+# A spawn region too small for a village's radius (under VILLAGE_MIN_RADIUS_M: a region under 100 m across)
+# gets a hamlet instead, for the cross streets of a village would leave no lot between them: one street of
+# HAMLET_STREET_M, a row of lots along each side, and a radius that holds the lots (the roads come in to
+# its centre, and are kept clear of lots only outside it).
+VILLAGE_MIN_RADIUS_M = 30.0
+HAMLET_RADIUS_M = 28.0
+HAMLET_STREET_M = 36.0
 _ROUTE_CELL = 4.0  # metres per cell of the road-routing grid
 
 
@@ -69,6 +76,8 @@ class Settlement:
     y: float
     yaw: float  # the direction of its main street
     radius: float
+    # a hamlet (a small map's settlement): one street, one row of lots along each side
+    hamlet: bool = False
     streets: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) centre lines
     buildings: int = 0
     compounds: list = field(default_factory=list)  # (cx, cy, half_length, half_width, yaw, gate (x, y))
@@ -146,7 +155,7 @@ def plan_settled_map(width: float = am.DEFAULT_WIDTH, height: float = am.DEFAULT
     _keep_clear(placer, plan, ravine_y, xs)
     counts = _counts(width, height, density)
     for s in plan.settlements:
-        _build_settlement(rng, placer, s, k["settlements"], density)
+        (_build_hamlet if s.hamlet else _build_settlement)(rng, placer, s, k["settlements"], density)
     _bridge_railings(placer, plan, ravine_y, xs)
     _fields(rng, placer, plan, width, height, counts)
     _woods(rng, placer, plan, width, height, k["woods"] * density)
@@ -201,11 +210,20 @@ def _plan_settlements(rng, plan: SettledPlan, width: float, height: float, amoun
         return
     rw, rh = width / am.REGION_COLS, height / am.REGION_ROWS
     radius = min(60.0, 0.3 * min(rw, rh)) * min(1.0, 0.6 + 0.4 * amount)
+    hamlet = radius < VILLAGE_MIN_RADIUS_M
+    if hamlet:
+        radius = HAMLET_RADIUS_M
     for x0, y0, x1, y1 in spawn_regions(width, height):
+        # in the middle half of the region; a hamlet, whose lots fill its radius, wholly on the map
+        lo_x, hi_x = x0 + 0.25 * rw, x1 - 0.25 * rw
+        lo_y, hi_y = y0 + 0.25 * rh, y1 - 0.25 * rh
+        if hamlet:
+            lo_x, hi_x = max(lo_x, radius), max(min(hi_x, width - radius), max(lo_x, radius))
+            lo_y, hi_y = max(lo_y, radius), max(min(hi_y, height - radius), max(lo_y, radius))
         best = None
         for _ in range(200):
-            x = rng.uniform(x0 + 0.25 * rw, x1 - 0.25 * rw)
-            y = rng.uniform(y0 + 0.25 * rh, y1 - 0.25 * rh)
+            x = rng.uniform(lo_x, hi_x)
+            y = rng.uniform(lo_y, hi_y)
             if ravine_y is not None:
                 d = abs(y - float(np.interp(x, xs, ravine_y)))
                 if d < radius + 30.0:
@@ -214,11 +232,11 @@ def _plan_settlements(rng, plan: SettledPlan, width: float, height: float, amoun
             break
         if best is None:
             best = (0.5 * (x0 + x1), y0 + 0.3 * rh if y0 < 0.5 * height else y1 - 0.3 * rh)
-        s = Settlement(best[0], best[1], float(rng.uniform(0.0, math.pi)), radius)
+        s = Settlement(best[0], best[1], float(rng.uniform(0.0, math.pi)), radius, hamlet)
         c, si = math.cos(s.yaw), math.sin(s.yaw)
-        half = 0.9 * s.radius
+        half = 0.5 * HAMLET_STREET_M if hamlet else 0.9 * s.radius
         s.streets.append(((s.x - c * half, s.y - si * half), (s.x + c * half, s.y + si * half)))
-        for off in (-0.35, 0.35):  # two cross streets
+        for off in (() if hamlet else (-0.35, 0.35)):  # a village's two cross streets
             ox, oy = s.x + c * off * s.radius, s.y + si * off * s.radius
             h2 = 0.55 * s.radius
             s.streets.append(((ox + si * h2, oy - c * h2), (ox - si * h2, oy + c * h2)))
@@ -327,7 +345,7 @@ def _route_roads(rng, plan: SettledPlan, ground, width, height, cs, ravine_y, xs
     least-cost walk over a coarse grid that keeps to gentle grades, crosses the ravine only on a bridge
     and never runs steeper than the roads' limit; graded into the ground."""
     sites = plan.settlements
-    if len(sites) < 2:
+    if len(sites) < 2 or sites[0].hamlet:  # a small map's hamlets are a short walk apart, over open ground
         return ground
     k = max(1, int(round(_ROUTE_CELL / cs)))
     cny, cnx = ground.shape[0] // k, ground.shape[1] // k
@@ -550,6 +568,35 @@ def _build_settlement(rng, placer: _Placer, s: Settlement, amount: float, densit
                     back += lot_d + 5.0
                     compound = rng.random() < p_compound
                 t += lot_w + 5.0
+
+
+def _build_hamlet(rng, placer: _Placer, s: Settlement, amount: float, density: float) -> None:
+    """A small map's settlement: a few houses with rooms beside its one street, each tried at several
+    places along either side (a road coming in may take a lot), and sometimes a walled compound."""
+    u = rng.uniform
+    (x0, y0), (x1, y1) = s.streets[0]
+    length = math.hypot(x1 - x0, y1 - y0)
+    dx, dy = (x1 - x0) / length, (y1 - y0) / length
+    yaw = math.atan2(dy, dx)
+    houses = int(round(min(4.0, 2.0 + amount) * min(1.0, density)))
+    compound = rng.random() < min(0.6, 0.3 * amount) * min(1.0, density)
+    tries = 0
+    while (houses > 0 or compound) and tries < 24:
+        side = 1.0 if tries % 2 == 0 else -1.0
+        tries += 1
+        nxv, nyv = -dy * side, dx * side  # from the street towards the lot
+        if compound:
+            hl, hw = 0.5 * u(18.0, 24.0), 0.5 * u(16.0, 22.0)
+        else:
+            hl, hw = u(4.5, 7.0), u(4.0, 6.0)
+        along = u(hl, length - hl)
+        off = STREET_HALF_WIDTH_M + 2.0 * _CLEARANCE + hw + u(0.0, 3.0)  # set back from the street
+        cx, cy = x0 + dx * along + nxv * off, y0 + dy * along + nyv * off
+        if compound:
+            compound = not _compound(rng, placer, s, cx, cy, hl, hw, yaw, (nxv, nyv))
+        elif placer.reserve(cx, cy, hl, hw, yaw):
+            _house_with_rooms(rng, placer, s, cx, cy, hl, hw, yaw, (nxv, nyv))
+            houses -= 1
 
 
 def _compound(rng, placer: _Placer, s: Settlement, cx, cy, hl, hw, yaw, towards) -> bool:
