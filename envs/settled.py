@@ -13,9 +13,10 @@ The order of the work matters, because each layer constrains the next:
    and its crossings;
 2. the relief, damped to level ground round the settlements and down to a valley floor along the
    ravine's course;
-3. roads (not between hamlets, a short walk apart), routed between the settlements over the relief (a least-cost walk that keeps to gentle
-   grades and crosses the ravine's course only at a bridge), then graded into the ground; then the
-   ravine cut into the valley floor, with fords and bridges where the plan put them;
+3. roads, routed between the settlements over the relief (a least-cost walk that keeps to gentle
+   grades and crosses the ravine's course only at a bridge; none between hamlets, a short walk apart),
+   then graded into the ground; then the ravine cut into the valley floor, with fords and bridges where
+   the plan put them;
 4. obstacles: streets and roads are kept clear, then lots along the streets (houses, most with rooms
    under a roof, and compounds whose walls enclose a yard with a gate on the street), bridge railings,
    fenced and walled fields, woods under a canopy, rocks on the slopes, crates.
@@ -62,8 +63,7 @@ WINDOW_SILL_M = 1.15  # above a crouched head (1.08 m): a window is cover to duc
 ROAD_MAX_GRADE = math.tan(math.radians(12.0))
 # A spawn region too small for a village's radius (under VILLAGE_MIN_RADIUS_M: a region under 100 m across)
 # gets a hamlet instead, for the cross streets of a village would leave no lot between them: one street of
-# HAMLET_STREET_M, a row of lots along each side, and a radius that holds the lots (the roads come in to
-# its centre, and are kept clear of lots only outside it).
+# HAMLET_STREET_M with its houses beside it, within a radius that holds their lots.
 VILLAGE_MIN_RADIUS_M = 30.0
 HAMLET_RADIUS_M = 28.0
 HAMLET_STREET_M = 36.0
@@ -76,8 +76,7 @@ class Settlement:
     y: float
     yaw: float  # the direction of its main street
     radius: float
-    # a hamlet (a small map's settlement): one street, one row of lots along each side
-    hamlet: bool = False
+    hamlet: bool = False  # a small map's settlement: one street, a few houses beside it
     streets: list = field(default_factory=list)  # ((x0, y0), (x1, y1)) centre lines
     buildings: int = 0
     compounds: list = field(default_factory=list)  # (cx, cy, half_length, half_width, yaw, gate (x, y))
@@ -218,8 +217,8 @@ def _plan_settlements(rng, plan: SettledPlan, width: float, height: float, amoun
         lo_x, hi_x = x0 + 0.25 * rw, x1 - 0.25 * rw
         lo_y, hi_y = y0 + 0.25 * rh, y1 - 0.25 * rh
         if hamlet:
-            lo_x, hi_x = max(lo_x, radius), max(min(hi_x, width - radius), max(lo_x, radius))
-            lo_y, hi_y = max(lo_y, radius), max(min(hi_y, height - radius), max(lo_y, radius))
+            lo_x, lo_y = max(lo_x, radius), max(lo_y, radius)
+            hi_x, hi_y = max(min(hi_x, width - radius), lo_x), max(min(hi_y, height - radius), lo_y)
         best = None
         for _ in range(200):
             x = rng.uniform(lo_x, hi_x)
@@ -571,8 +570,9 @@ def _build_settlement(rng, placer: _Placer, s: Settlement, amount: float, densit
 
 
 def _build_hamlet(rng, placer: _Placer, s: Settlement, amount: float, density: float) -> None:
-    """A small map's settlement: a few houses with rooms beside its one street, each tried at several
-    places along either side (a road coming in may take a lot), and sometimes a walled compound."""
+    """A small map's settlement: a few houses with rooms beside its one street and sometimes a walled
+    compound, each tried at several places along either side (a neighbour's lot or the map's edge may
+    refuse one)."""
     u = rng.uniform
     (x0, y0), (x1, y1) = s.streets[0]
     length = math.hypot(x1 - x0, y1 - y0)
