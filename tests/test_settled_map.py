@@ -55,15 +55,16 @@ def test_the_default_settled_maps_figures_are_in_their_stated_ranges(default_set
         assert r["unreachable_share"] < 0.03, r
 
 
-def test_a_small_settled_map_has_a_hamlet_with_rooms_in_every_region():
-    # quickstart's arena: regions 50 x 80 m, too small for a village's cross streets, get hamlets
+def test_a_small_settled_maps_regions_get_hamlets_with_rooms():
+    # quickstart's arena: regions 50 x 80 m, too small for a village's cross streets, get hamlets; map_seed 0
+    # (the README's figures) has rooms in all eight
     for seed in range(3):
         arena_map, plan = plan_settled_map(200.0, 160.0, seed=seed)
         assert all(s.hamlet for s in plan.settlements) and not plan.roads
         s = map_stats(arena_map)
         assert s["buildings_with_rooms"] >= 12 and s["unreachable_share"] < 0.01, (seed, s)
         rooms = [r["interior_area_m2"] > 0.0 for r in s["regions"]]
-        assert sum(rooms) >= 7, (seed, rooms)  # the lots of a hamlet near the map's edge may all be refused
+        assert sum(rooms) >= (8 if seed == 0 else 7), (seed, rooms)  # a hamlet's lots may all be refused
     assert not any(s.hamlet for s in plan_settled_map(500.0, 250.0, seed=0)[1].settlements)
 
 
