@@ -131,6 +131,12 @@ def curriculum_floor(floors: Sequence[bool], current: int) -> int:
     return max([i for i in range(min(current, len(floors) - 1) + 1) if floors[i]], default=0)
 
 
+def review_stage(floors: Sequence[bool], current: int) -> int | None:
+    """The stage a curriculum at stage ``current`` rehearses (``league.curriculum_review``): the highest
+    stage below it marked ``floor``, what the learner mastered last; None when there is none."""
+    return max([i for i in range(min(current, len(floors))) if floors[i]], default=None)
+
+
 def next_curriculum_stage(current: int, stages: int, eval_win_rate: float, eval_games: int, threshold: float,
                           min_games: int, demote_below: float = 0.0, floor: int = 0) -> int:
     """The curriculum stage to train at next, from the win rate of an evaluation round (never training

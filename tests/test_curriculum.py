@@ -163,6 +163,32 @@ def test_a_worker_plays_the_published_stage_with_its_knobs_and_conditions(tmp_pa
     store.close()
 
 
+def test_a_share_of_the_matches_rehearses_the_last_floor_stage_in_its_conditions(tmp_path):
+    store = open_league(config(curriculum_review=0.25), tmp_path)
+    worker = worker_source(store, curriculum_review=0.25)
+    rng = np.random.default_rng(0)
+    # stage 0 has no floor below it, and stage 1 is the first floor: nothing to rehearse yet
+    for stage in (0, 1):
+        store.publish(stage + 1, curriculum_stage=stage)
+        assert {worker(lane % 4, rng).opponent_id for lane in range(64)} == {store.player_id(stage_player(STAGES[stage])[0])}
+    store.publish(3, curriculum_stage=2)  # the weakened bt_easy: rehearses stage 1, the still target at the arena's spawns
+    matchups = [worker(lane % 4, rng) for lane in range(400)]
+    review = [m for m in matchups if m.opponent_id == store.player_id("bt_static")]
+    assert {m.opponent_id for m in matchups} == {store.player_id("bt_static"), store.player_id(WEAK_EASY)}
+    assert 0.18 < len(review) / len(matchups) < 0.32
+    assert all(m.options == stage_options(STAGES[1]) and m.player.level == load_level("bt_static") for m in review)
+    assert all(m.options == stage_options(STAGES[2]) for m in matchups if m not in review)
+    store.publish(4, curriculum_stage=4)  # bt_medium rehearses bt_easy, the highest floor below it
+    assert {worker(lane % 4, rng).opponent_id for lane in range(64)} == {store.player_id("bt_easy"),
+                                                                           store.player_id("bt_medium")}
+    # without the key, the current stage alone
+    plain = worker_source(store)
+    assert {plain(lane % 4, rng).opponent_id for lane in range(64)} == {store.player_id("bt_medium")}
+    store.close()
+    with pytest.raises(ConfigError, match=r"^league\.curriculum_review="):
+        check(config(curriculum_review=1.0))
+
+
 def test_mirror_matches_of_a_curriculum_carry_the_stage_conditions_and_random_is_an_opponent(tmp_path):
     stages = [CurriculumStage(opponent="random", spawn_distance=[15.0, 25.0], intel_ping_s=2.0, penalty_scale=0.0)]
     store = open_league(config(curriculum=stages, latest_self=0.5, bt=0.5), tmp_path)

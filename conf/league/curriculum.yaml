@@ -4,7 +4,8 @@
 # penalty reward terms are phased in once the learner wins (penalty_scale 0 -> 1). A stage moves
 # up when the learner wins curriculum_threshold of an evaluation round of that stage's matches
 # (eval_matches every eval_every updates, purpose eval in RUN_DIR/league.db), and back down one
-# when it wins less than curriculum_demote_below, never below the last floor stage it reached.
+# when it wins less than curriculum_demote_below, never below the last floor stage it reached; one match in
+# five past a floor rehearses it (curriculum_review), so that fighting bt_easy does not unlearn the search.
 # Schema: league.train.config.CurriculumStage; tensorboard curriculum/stage and
 # curriculum/eval_win_rate. The current stage is store state (curriculum_stage): a resumed run
 # goes on at its stage.
@@ -32,6 +33,7 @@ curriculum:
   - {opponent: bt_hard}
 curriculum_threshold: 0.8     # wins / matches of one evaluation round that move the stage up
 curriculum_demote_below: 0.2  # ... below which it moves down one (not past a floor); 0: never
+curriculum_review: 0.2        # a share of the stage's matches rehearses the last floor below it
 eval_every: 10                # updates between evaluation rounds (quickstart: ~24 rounds of ~250 updates) ...
 min_evaluations: 4            # ... fewer in a short run: at least 4 rounds per run
 eval_matches: 32

@@ -138,6 +138,9 @@ class LeagueConfig:
     curriculum: List[CurriculumStage] = field(default_factory=list)  # e.g. [{opponent: bt_easy}, ...]; []: none
     curriculum_threshold: float = 0.7  # evaluation win rate (wins / matches) that moves the stage up
     curriculum_demote_below: float = 0.0  # evaluation win rate below which it moves down (to its floor); 0: never
+    # share of the current stage's matches played at the last floor stage below it instead (its opponent, in
+    # its conditions), so that moving on does not unlearn it (matchmaking.review_stage); 0: none
+    curriculum_review: float = 0.0
     eval_every: int = 50  # updates between evaluation rounds of the current stage ...
     min_evaluations: int = 4  # ... fewer when the run is short: at least this many rounds per run
     eval_matches: int = 32  # matches per evaluation round (recorded with purpose eval)
@@ -354,6 +357,8 @@ def check(config: TrainConfig) -> None:
     _need(0.0 <= g.curriculum_threshold <= 1.0, "league.curriculum_threshold", g.curriculum_threshold, "in [0, 1]")
     _need(0.0 <= g.curriculum_demote_below <= 1.0, "league.curriculum_demote_below", g.curriculum_demote_below,
           "in [0, 1] (0: never)")
+    _need(0.0 <= g.curriculum_review < 1.0, "league.curriculum_review", g.curriculum_review,
+          "in [0, 1) (a share of the current stage's matches; 0: none)")
     _need(g.eval_every >= 1, "league.eval_every", g.eval_every, ">= 1")
     _need(g.min_evaluations >= 0, "league.min_evaluations", g.min_evaluations, ">= 0")
     _need(g.eval_matches >= 1, "league.eval_matches", g.eval_matches, ">= 1")

@@ -35,7 +35,7 @@ import numpy as np
 from league.bt import load_level
 from league.matchmaking import (BT, LATEST_SELF, LEARNER_NAME, MIRROR, NUM_REGIONS, OPPONENT_KINDS,
                                 RANDOM, RANDOM_OPPONENT, SNAPSHOT, STAGE_KEY, LeagueView, OpponentMix,
-                                choose_matchup, decayed_tally, stage_level, stage_options, stage_player,
+                                choose_matchup, decayed_tally, review_stage, stage_level, stage_options, stage_player,
                                 tally_win_rate)
 from league.store import LeagueStore, PlayerRecord, Published
 from league.players import BTPlayer, FrozenPolicy, Player, PolicyPlayer, RandomPlayer
@@ -116,7 +116,8 @@ class LeagueSource:
     In a curriculum (``league.curriculum``) the BT share plays the published
     current stage's opponent alone (its level with the stage's knob overrides,
     or random), and every matchup carries the stage's reset options
-    (:func:`stage_options`).
+    (:func:`stage_options`); a share ``league.curriculum_review`` of those
+    matches rehearses the last floor stage below the current one instead.
 
     Each match's choice (``league.matchmaking.choose_matchup``) draws from a
     generator of its own, keyed by the worker env's seed, the lane and the
@@ -143,6 +144,7 @@ class LeagueSource:
         self.decay = league.pfsp_decay
         self.stages = list(league.curriculum)
         self.stage: int | None = None  # the published current stage (a curriculum's)
+        self.review = league.curriculum_review
         self.model, self.decision_hz = model, decision_hz
         self._store = None  # opened in the worker, at the first match
         self.version: Published | None = None  # the published version the view is of
@@ -208,8 +210,15 @@ class LeagueSource:
 
     def __call__(self, lane: int, rng: np.random.Generator) -> Matchup:
         self._refresh()
-        name, region = choose_matchup(self.view, self.mix, self.region_mode, self.regions, self.match_rng(lane, rng))
-        options = stage_options(self.stages[self.stage]) if self.stages else {}
+        match_rng = self.match_rng(lane, rng)
+        name, region = choose_matchup(self.view, self.mix, self.region_mode, self.regions, match_rng)
+        stage = self.stage
+        if self.stages and name in self.view.bt_levels:  # the current stage's match, unless it rehearses an earlier one
+            review = review_stage([s.floor for s in self.stages], stage)
+            if review is not None and match_rng.random() < self.review:
+                stage = review
+                name = stage_player(self.stages[stage])[0]
+        options = stage_options(self.stages[stage]) if self.stages else {}
         if name == LATEST_SELF:
             return Matchup(MIRROR, self._store.player_id(LEARNER_NAME), None, region, options)
         record = self._records[name]
