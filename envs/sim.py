@@ -42,7 +42,7 @@ from envs.body import (BODY_SEPARATION, PART_POINTS, _blocked_at, _wrap, body_fi
 from envs.combat import AIM_PRIORITY, _angle_to_target
 from envs.dynamics import NAV_STALL_STEPS, step_kernel
 from envs.observation import observe_kernel
-from envs.perception import indoor_spots, perceive_kernel, sense_kernel
+from envs.perception import ROOM_ROOF_BELOW_M, indoor_spots, perceive_kernel, sense_kernel
 from envs.rewards import _aim_angle, reward_kernel
 
 # -- numba's cache knows only each function's own file ---------------------------
@@ -75,17 +75,28 @@ def _drop_stale_kernel_cache() -> None:
 
 _drop_stale_kernel_cache()
 
+# A roof narrower than this (half its width, m) is a door's or a window's lintel, not a room to search.
+ROOM_MIN_HALF_M = 1.5
+
 
 @njit(cache=True)
-def mark_visited_kernel(st, visits, x0, y0, w, h):
+def mark_visited_kernel(st, visits, x0, y0, w, h, rooms, room_visits):
     """Each agent has visited the search cell it stands in and the eight round
-    it (it saw them on the way): visits is (agents, ny, nx) over cells w x h from (x0, y0)."""
+    it (it saw them on the way): visits is (agents, ny, nx) over cells w x h from (x0, y0). A room
+    (``rooms``: rows of cx, cy, half_length, half_width, yaw) is visited only from inside: walls hide it
+    from the cells round it."""
     ny, nx = visits.shape[1], visits.shape[2]
     for a in range(visits.shape[0]):
-        i, j = int(math.floor((st[a, S_X] - x0) / w)), int(math.floor((st[a, S_Y] - y0) / h))
+        x, y = st[a, S_X], st[a, S_Y]
+        i, j = int(math.floor((x - x0) / w)), int(math.floor((y - y0) / h))
         for jj in range(max(j - 1, 0), min(j + 2, ny)):
             for ii in range(max(i - 1, 0), min(i + 2, nx)):
                 visits[a, jj, ii] += 1
+        for r in range(rooms.shape[0]):
+            dx, dy = x - rooms[r, 0], y - rooms[r, 1]
+            c, s = math.cos(rooms[r, 4]), math.sin(rooms[r, 4])
+            if abs(dx * c + dy * s) <= rooms[r, 2] and abs(-dx * s + dy * c) <= rooms[r, 3]:
+                room_visits[a, r] += 1
 
 
 # A map's derived read-only grids (the rays' max-mipmap pyramid, the 2 m pooled grids), built once per
@@ -106,6 +117,26 @@ def _map_grids(arena_map: ArenaMap) -> tuple:
         grids = (tops, levels, *_pool_local_grids(arena_map.top, arena_map.ground, 4), no_spawn, indoor)
         _MAP_GRIDS[arena_map] = grids
     return grids
+
+
+def search_rooms(roofs: np.ndarray, spots: np.ndarray, area: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """The rooms of a search area (``x0, y0, x1, y1``): roofs low enough to stand under
+    (``perception.ROOM_ROOF_BELOW_M``) and wide enough for a body, with their centre in the area and a
+    spot to crouch in (``spots``, ``perception.indoor_spots``). Returns (rooms (R, 5): cx, cy,
+    half_length, half_width, yaw; goals (R, 2): the spot nearest each room's centre)."""
+    x0, y0, x1, y1 = area
+    rooms, goals = [], []
+    for cx, cy, hl, hw, yaw, bottom, _ in np.asarray(roofs, np.float64).reshape(-1, 7):
+        if bottom >= ROOM_ROOF_BELOW_M or min(hl, hw) < ROOM_MIN_HALF_M or not (x0 <= cx < x1 and y0 <= cy < y1):
+            continue
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = spots[:, 0] - cx, spots[:, 1] - cy
+        inside = (np.abs(dx * c + dy * s) <= hl) & (np.abs(-dx * s + dy * c) <= hw)
+        if inside.any():
+            nearest = np.flatnonzero(inside)[np.argmin(np.hypot(dx, dy)[inside])]
+            rooms.append((cx, cy, hl, hw, yaw))
+            goals.append(spots[nearest])
+    return np.array(rooms, np.float64).reshape(-1, 5), np.array(goals, np.float64).reshape(-1, 2)
 
 
 class ArenaCore:
@@ -157,6 +188,11 @@ class ArenaCore:
         self._search_centres = np.zeros((0, 0, 2))
         self._search_walkable = np.zeros((0, 0), dtype=bool)
         self._search_visits = np.zeros((n, 0, 0), dtype=np.int64)
+        # ... and its rooms, searched from inside: (R, 5) cx, cy, half_length, half_width, yaw, each room's
+        # goal (a spot to crouch in, R x 2) and each agent's visits (n, R)
+        self._search_rooms = np.zeros((0, 5))
+        self._search_room_goals = np.zeros((0, 2))
+        self._search_room_visits = np.zeros((n, 0), dtype=np.int64)
         self.navmesh = Navmesh.for_map(arena_map) if config.nsrl.navmesh else None
         self.terminated = False
         self.truncated = False
@@ -419,7 +455,10 @@ class ArenaCore:
                                                for x, y in row] for row in self._search_centres], bool)
             self._search_key = (x0, y0, nx, ny)
             self._search_cell = ((x1 - x0) / nx, (y1 - y0) / ny)
+            self._search_rooms, self._search_room_goals = search_rooms(self.map.roofs, self.indoor_spots,
+                                                                       (x0, y0, x1, y1))
         self._search_visits = np.zeros((NUM_AGENTS, ny, nx), dtype=np.int64)
+        self._search_room_visits = np.zeros((NUM_AGENTS, len(self._search_rooms)), dtype=np.int64)
 
     @property
     def search_visits(self) -> np.ndarray:
@@ -429,19 +468,20 @@ class ArenaCore:
     def _mark_visited(self) -> None:
         x0, y0, _, _ = self._search_key
         w, h = self._search_cell
-        mark_visited_kernel(self.state, self._search_visits, x0, y0, w, h)
+        mark_visited_kernel(self.state, self._search_visits, x0, y0, w, h, self._search_rooms,
+                            self._search_room_visits)
 
     def _search_goal(self, a: int):
         """Where agent a searches for an opponent it knows nothing of: the nearest of the search area's
-        least visited walkable cells (both combatants spawn in the same region, so the search covers it)."""
+        least visited walkable cells and rooms (both combatants spawn in the same region, so the search
+        covers it; a room counts as visited once entered, so a silent opponent indoors is found too)."""
         walkable = self._search_walkable
-        if not walkable.any():
+        goals = np.concatenate([self._search_centres[walkable], self._search_room_goals])
+        if not len(goals):
             return None
-        visits = np.where(walkable, self._search_visits[a], np.iinfo(np.int64).max)
-        least = visits == visits.min()
-        d = np.hypot(self._search_centres[..., 0] - self.state[a, S_X],
-                     self._search_centres[..., 1] - self.state[a, S_Y])
-        x, y = self._search_centres[np.unravel_index(np.argmin(np.where(least, d, np.inf)), d.shape)]
+        visits = np.concatenate([self._search_visits[a][walkable], self._search_room_visits[a]])
+        d = np.hypot(goals[:, 0] - self.state[a, S_X], goals[:, 1] - self.state[a, S_Y])
+        x, y = goals[np.argmin(np.where(visits == visits.min(), d, np.inf))]
         return x, y
 
     def _navmesh_goal(self, a: int, request: int):

@@ -314,3 +314,30 @@ def test_behind_a_window_bt_hard_rises_to_fire_and_ducks_out_of_sight_between_bu
         else:
             fired += int(env.core.n_shots[0])
     assert fired > 0 and ducked_seen and not any(ducked_seen)
+
+
+def test_the_navmesh_search_enters_rooms_and_finds_a_silent_opponent_inside():
+    """Walls hide a room from the cells round it, so the search counts a room as visited only once it is
+    entered: an opponent standing still indoors is found, not passed by."""
+    m = house_map()
+    rooms, goals = sim.search_rooms(m.roofs, sim.indoor_spots(m.roofs, m.blocked, ~reachable(m), m.cell_size),
+                                    (0.0, 0.0, 60.0, 40.0))
+    assert rooms.shape == (1, 5) and np.allclose(rooms[0], [30.0, 20.0, 6.0, 4.0, 0.0])
+    assert 24.0 < goals[0, 0] < 36.0 and 16.0 < goals[0, 1] < 24.0  # a spot under the roof
+    env = parallel_env(arena_map=m, spawn_area="map", max_steps=900)
+    env.reset(seed=0, options={"spawn": [(5.0, 5.0, 0.0), (26.0, 22.5, 0.0)]})  # the silent one indoors
+    core = env.core
+    search = np.array(sp.NOOP_ACTION)
+    search[sp.HEAD_INDEX["path_type"]] = sp.PATH_NAVMESH_TARGET
+    search[sp.HEAD_INDEX["move_type"]] = sp.MOVE_RUN
+    search[sp.HEAD_INDEX["gun_yaw"]] = sp.GUN_YAW_DELTAS_DEG.index(20.0)  # looking round as it goes
+    room_goal = False
+    for _ in range(900):
+        if core.state[0, sim.S_SEEN_T] > sim.NEVER / 2:
+            break
+        room_goal = room_goal or np.allclose(core._search_goal(0), goals[0])
+        env.step({"player_0": search, "player_1": np.array(sp.NOOP_ACTION)})
+    assert core.state[0, sim.S_SEEN_T] > sim.NEVER / 2  # found
+    assert room_goal  # by heading for the room
+    env.reset(seed=0, options={"spawn": [(5.0, 5.0, 0.0), (26.0, 22.5, 0.0)]})
+    assert core._search_room_visits.sum() == 0  # a new match: no room visited yet
