@@ -145,6 +145,7 @@ class LeagueSource:
         self.stages = list(league.curriculum)
         self.stage: int | None = None  # the published current stage (a curriculum's)
         self.review = league.curriculum_review
+        self._floors = [s.floor for s in self.stages]
         self.model, self.decision_hz = model, decision_hz
         self._store = None  # opened in the worker, at the first match
         self.version: Published | None = None  # the published version the view is of
@@ -214,7 +215,7 @@ class LeagueSource:
         name, region = choose_matchup(self.view, self.mix, self.region_mode, self.regions, match_rng)
         stage = self.stage
         if self.stages and name in self.view.bt_levels:  # the current stage's match, unless it rehearses an earlier one
-            review = review_stage([s.floor for s in self.stages], stage)
+            review = review_stage(self._floors, stage)
             if review is not None and match_rng.random() < self.review:
                 stage = review
                 name = stage_player(self.stages[stage])[0]
