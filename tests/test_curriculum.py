@@ -266,6 +266,9 @@ def test_the_learning_ladder_composes_into_stages():
     assert [s.penalty_scale for s in g.curriculum[:9]] == [0.0] * 5 + [0.25, 0.5, 0.5, 1.0]
     assert (g.curriculum[6].reaction_s, g.curriculum[6].aim_error_deg) == (2.0, 4.0)
     assert config.env.map_size == (200.0, 160.0) and config.env.max_steps == 600  # quickstart's arena
+    # the setup benchmarks/learning.py measured (README): rehearsal of the last floor, async collection
+    assert g.curriculum_review == 0.2
+    assert config.algo.mode == "async" and (config.collector.workers, config.collector.lanes) == (1, 32)
 
 
 @pytest.mark.parametrize("stage, key", [
