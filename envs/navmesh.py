@@ -71,6 +71,9 @@ class Navmesh:
         self.neighbours = np.ascontiguousarray(neighbours, np.int32)  # (T, 3): across edge k = (v[k], v[k+1])
         self.width, self.height, self.cell_size = float(width), float(height), float(cell_size)
         self.component = _components(self.neighbours)
+        # the piece a match is played on, the largest by area (the others are pockets the obstacles cut off)
+        area = np.abs(_signed_area(self.triangles))
+        self.main_component = int(np.argmax(np.bincount(self.component, weights=area))) if len(area) else -1
         self.triangle_grid = np.full((int(round(height / cell_size)), int(round(width / cell_size))), -1, np.int32)
         _rasterise_triangles(self.triangles, cell_size, self.triangle_grid)
         self._new_scratch()
@@ -166,6 +169,11 @@ class Navmesh:
     def locate(self, x: float, y: float) -> tuple[int, float, float]:
         """(triangle, x, y) of the mesh point nearest (x, y) within SNAP_RADIUS, or (-1, x, y)."""
         return _locate(self.triangles, self.triangle_grid, self.cell_size, x, y, SNAP_RADIUS)
+
+    def on_main_piece(self, x: float, y: float) -> bool:
+        """Whether (x, y) snaps onto the mesh's main piece, so a path from the rest of the map reaches it."""
+        t, _, _ = self.locate(x, y)
+        return t >= 0 and self.component[t] == self.main_component
 
     def find_path(self, start, goal) -> np.ndarray | None:
         """Corner points (K, 2) of a short walkable path from start to goal,

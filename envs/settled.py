@@ -53,12 +53,13 @@ ROAD_HALF_WIDTH_M = 3.0
 ROAD_SHOULDER_M = 5.0
 STREET_HALF_WIDTH_M = 4.0
 # Houses one can go into: walls 0.3 m thick, a roof 0.3 m thick whose underside is the lintel of every
-# door and window; doors wide enough that the blocked grid keeps a way through them.
+# door and window; doors wide enough that the navmesh (which keeps more clearance than the blocked grid,
+# most on diagonals: 3.2 m closed about one door in thirteen) keeps a way through them at every angle.
 P_ROOMS = 0.7  # of the houses along the streets (big enough for rooms)
 WALL_HALF_M = 0.15
 ROOM_HEIGHT_M = 3.0
 ROOF_UNDERSIDE_M = 2.7
-DOOR_WIDTH_M = 3.2
+DOOR_WIDTH_M = 3.6
 WINDOW_SILL_M = 1.15  # above a crouched head (1.08 m): a window is cover to duck behind between shots
 ROAD_MAX_GRADE = math.tan(math.radians(12.0))
 # A spawn region too small for a village's radius (under VILLAGE_MIN_RADIUS_M: a region under 100 m across)

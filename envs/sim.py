@@ -451,12 +451,17 @@ class ArenaCore:
             xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
             ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
             self._search_centres = np.stack(np.meshgrid(xs, ys), axis=-1)
+            # a goal counts only where a path leads: a cell or a room the navmesh cannot reach would hold
+            # the search there for the rest of the match
+            reached = self.navmesh.on_main_piece
             self._search_walkable = np.array([[not _blocked_at(self.map.blocked, self.cell_size, x, y)
-                                               for x, y in row] for row in self._search_centres], bool)
+                                               and reached(x, y) for x, y in row]
+                                              for row in self._search_centres], bool)
             self._search_key = (x0, y0, nx, ny)
             self._search_cell = ((x1 - x0) / nx, (y1 - y0) / ny)
-            self._search_rooms, self._search_room_goals = search_rooms(self.map.roofs, self.indoor_spots,
-                                                                       (x0, y0, x1, y1))
+            rooms, goals = search_rooms(self.map.roofs, self.indoor_spots, (x0, y0, x1, y1))
+            keep = np.array([reached(x, y) for x, y in goals], bool).reshape(-1)
+            self._search_rooms, self._search_room_goals = rooms[keep], goals[keep]
         self._search_visits = np.zeros((NUM_AGENTS, ny, nx), dtype=np.int64)
         self._search_room_visits = np.zeros((NUM_AGENTS, len(self._search_rooms)), dtype=np.int64)
 

@@ -14,6 +14,7 @@ from envs import sim
 from envs import spaces as sp
 from envs.arena_map import ArenaMap, MapFileError, load_map
 from envs.map_stats import reachable
+from envs.navmesh import Navmesh
 from envs.parallel_env import parallel_env
 from envs.raycast import line_of_sight
 from envs.settled import plan_settled_map
@@ -165,14 +166,41 @@ def test_depth_and_lidar_in_and_around_houses_match_a_brute_force_march(settled)
     assert np.all(got <= ref + 0.05)
 
 
-def test_every_house_with_rooms_is_entered_through_its_door(settled):
-    arena_map, plan = settled
+@pytest.mark.parametrize("size", [(1000.0, 400.0), (200.0, 160.0)], ids=["default", "quickstart"])
+def test_every_house_with_rooms_is_entered_through_its_door_and_every_room_by_the_navmesh(settled, size):
+    """The body fits through every door, and so does the navmesh (which keeps more clearance): a room it
+    could not enter would be no cover to the BTs and no place for the search to look."""
+    arena_map, plan = settled if size == (1000.0, 400.0) else plan_settled_map(*size, seed=0)
     main = reachable(arena_map)
     houses = [h for s in plan.settlements for h in s.houses_with_rooms]
-    assert len(houses) >= 16
+    assert len(houses) >= (16 if size == (1000.0, 400.0) else 12)
     for cx, cy, hl, hw, yaw, door, (x, y) in houses:  # (x, y): 2 m in through the door
         assert main[int(y / 0.5), int(x / 0.5)], (cx, cy)
         assert arena_map.ceiling[0, int(y / 0.5), int(x / 0.5)] < np.inf  # under the roof
+    mesh = Navmesh.for_map(arena_map)
+    spots = sim.indoor_spots(arena_map.roofs, arena_map.blocked, ~main, arena_map.cell_size)
+    rooms, goals = sim.search_rooms(arena_map.roofs, spots, (0.0, 0.0, *size))
+    assert len(rooms) >= len(houses)  # a partition makes two rooms of a house
+    unreached = [tuple(r[:2].round(1)) for r, (x, y) in zip(rooms, goals) if not mesh.on_main_piece(x, y)]
+    assert not unreached
+
+
+def test_the_search_never_heads_for_a_room_or_a_cell_the_navmesh_cannot_reach():
+    """A room without a door: the search leaves it out, and every goal it gives leads somewhere."""
+    sealed = [row for row in HOUSE if row[2] != 16.15] + [box("building", 30.0, 16.15, 6.0, 0.15, 3.0)]
+    m = ArenaMap.from_arrays(60.0, 40.0, 0.5, np.zeros((80, 120), np.float32), np.array(sealed, np.float32),
+                             roofs=np.array(ROOF, np.float32))
+    env = parallel_env(arena_map=m, spawn_area="map", nsrl={"search_cell_m": 2.0})  # cells inside the room too
+    env.reset(seed=0, options={"spawn": [(5.0, 5.0, 0.0), (50.0, 35.0, 0.0)]})
+    core = env.core
+    assert len(core._search_rooms) == 0
+    inside = (np.abs(core._search_centres[..., 0] - 30.0) < 5.5) & (np.abs(core._search_centres[..., 1] - 20.0) < 3.5)
+    assert inside.any() and not core._search_walkable[inside].any()
+    for _ in range(core._search_walkable.sum() + 1):
+        goal = core._search_goal(0)
+        assert core.navmesh.find_path((5.0, 5.0), goal) is not None, goal
+        i, j = np.argwhere(np.all(core._search_centres == goal, axis=-1))[0]
+        core._search_visits[0, i, j] += 1
 
 
 def test_a_map_with_roofs_saves_as_version_2_and_one_without_as_version_1(tmp_path):
