@@ -107,7 +107,7 @@ class NsrlConfig:
     navmesh_true_target: bool = False  # path to the opponent's true position, not its last known one
     # navmesh_target with nothing known of the opponent searches: a path to the nearest of the least
     # visited cells of the spawn region (the map with spawn_area=map), search_cell_m on a side, and of
-    # its rooms (visited only from inside)
+    # its rooms (visited only from inside); only those a navmesh path reaches
     navmesh_search: bool = True
     search_cell_m: float = 10.0
     confidence_angle_deg: float = math.degrees(math.atan(40.0 / 1500.0))  # the paper's baseline angle
