@@ -4,7 +4,10 @@ Inference: one collector step over a batch of agent observations, no grad,
 actions sampled: the acting step that collectors and players run
 (``Policy.acting()``: action, log-prob, value, next LSTM state) and, for
 comparison, TorchRL's ``ProbabilisticActor`` that the loss uses (action and
-log-prob only). Training: ``ClipPPOLoss`` forward + backward
+log-prob only); and the frozen step, the same step through the onnxruntime
+session that every frozen policy acts through (evaluation, the league's
+opponents: ``league.players.FrozenPolicy``), from observation dicts as players
+get them. Training: ``ClipPPOLoss`` forward + backward
 (actor teacher-forced log-prob and entropy, value; the LSTM in recurrent mode)
 over a batch of sequences. Both count agent-steps per second.
 
@@ -27,7 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from models.config import load_model_config  # noqa: E402
 from models.fake_data import fake_batch  # noqa: E402
-from models.policy import Policy, build_policy  # noqa: E402
+from league.players import FrozenPolicy  # noqa: E402
+from models.export import INPUTS  # noqa: E402
+from models.policy import Policy, PolicyKeys, build_policy  # noqa: E402
 
 
 def _agents(policy: Policy) -> int:
@@ -51,6 +56,15 @@ def inference_rate(module, policy: Policy, envs: int, seconds: float) -> float:
             module(td.select(*td.keys(True, True)))  # a fresh tensordict, as a collector step gives
 
     return _rate(step, envs * _agents(policy), seconds)
+
+
+def frozen_rate(policy: Policy, samples: int, seconds: float) -> float:
+    frozen = FrozenPolicy(policy.config, None, weights=policy.networks.state_dict())
+    td = fake_batch(PolicyKeys.for_group(None), (samples,), policy.config.lstm_size)
+    parts = {name: td.get(("observation", name)).numpy() for name in INPUTS[:6]}
+    observations = [{name: value[i] for name, value in parts.items()} for i in range(samples)]
+    h = c = torch.zeros(samples, policy.config.lstm_size)
+    return _rate(lambda: frozen.act(observations, h, c), samples, seconds)
 
 
 def training_rate(policy: Policy, sequences: int, steps: int, seconds: float) -> float:
@@ -93,6 +107,9 @@ def main() -> None:
     print(f"inference: {rate:,.0f} samples/s  (the acting step, Policy.acting(); {batch})")
     rate = inference_rate(policy.actor, policy, args.envs, args.seconds)
     print(f"           {rate:,.0f} samples/s  (TorchRL's ProbabilisticActor, the loss's actor, same batch)")
+    rate = frozen_rate(policy, args.envs * agents, args.seconds)
+    print(f"           {rate:,.0f} samples/s  (the frozen step: the acting step through onnxruntime, as "
+          f"evaluation and the league's opponents act; same batch)")
     rate = training_rate(policy, args.sequences, args.steps, args.seconds)
     print(f"training:  {rate:,.0f} samples/s  (ClipPPOLoss forward+backward, {args.sequences} x {agents} "
           f"sequences of {args.steps} steps)")

@@ -9,7 +9,6 @@ come from its ``config.yaml`` (a checkpoint inside a run's ``checkpoints/``
 finds it too); otherwise ``--model`` names the preset of ``conf/model`` and
 ``--decision-hz`` the rate. The graph is checked with ``onnx.checker`` and,
 unless ``--no-verify``, run once through onnxruntime against torch.
-Needs the ``export`` extra: ``pip install -e '.[export]'``.
 """
 
 from __future__ import annotations
@@ -20,18 +19,7 @@ import torch
 
 from league.cli import ArgumentParser
 from models.config import ModelConfig, load_model_config
-from models.export import EXPORT_INSTALL_HINT, OPSET
-
-
-def _require_export_deps() -> None:
-    missing = []
-    for name in ("onnx", "onnxruntime"):
-        try:
-            __import__(name)
-        except ImportError:
-            missing.append(name)
-    if missing:
-        raise SystemExit(f"league.export needs {' and '.join(missing)}: {EXPORT_INSTALL_HINT}")
+from models.export import OPSET
 
 
 def resolve_source(source: Path, model: str | None) -> tuple[dict, ModelConfig, float, Path]:
@@ -54,7 +42,6 @@ def resolve_source(source: Path, model: str | None) -> tuple[dict, ModelConfig, 
 def export(source: Path, out: Path, model: str | None = None, decision_hz: float | None = None,
            opset: int = OPSET, verify: bool = True):
     """Export ``source`` to ``out``; returns the onnx ModelProto."""
-    _require_export_deps()
     from models.export import export_onnx
     from models.policy import PolicyKeys, build_policy
     from models.snapshots import SnapshotError

@@ -6,7 +6,7 @@
 :class:`OnnxPolicy` is one onnxruntime session (one thread); :class:`OnnxPlayer`
 keeps one agent's LSTM state (zeroed at every match) and, when sampling,
 draws the Gumbel noise from a generator seeded at ``reset``, like any other
-player. Needs the ``export`` extra (``pip install -e '.[export]'``).
+player.
 """
 
 from __future__ import annotations
@@ -17,35 +17,25 @@ from pathlib import Path
 
 import numpy as np
 
-from models.export import EXPORT_INSTALL_HINT, FORMAT, FORMAT_VERSION, INPUTS, NOISE_SHAPE, OUTPUTS, input_shapes
+import onnxruntime
+
+from models.export import FORMAT, FORMAT_VERSION, INPUTS, NOISE_SHAPE, OUTPUTS, input_shapes, session_options
 
 
 class OnnxModelError(ValueError):
     """An .onnx file that is not an exported policy of this project; the message says why."""
 
 
-def _onnxruntime():
-    try:
-        import onnxruntime
-    except ImportError:
-        raise ImportError(f"running an exported policy needs onnxruntime: {EXPORT_INSTALL_HINT}") from None
-    return onnxruntime
-
-
 class OnnxPolicy:
     """An exported policy file in an onnxruntime session, checked against the export's interface."""
 
     def __init__(self, path: str | os.PathLike, threads: int = 1):
-        ort = _onnxruntime()
         self.path = Path(path)
         if not self.path.is_file():
             raise OnnxModelError(f"onnx policy {self.path}: no such file")
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        options.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+            self.session = onnxruntime.InferenceSession(str(self.path), session_options(threads),
+                                                        providers=["CPUExecutionProvider"])
         except Exception as err:  # onnxruntime raises its own exception types for an unreadable model
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             raise OnnxModelError(f"onnx policy {self.path}: not a readable ONNX model ({first})") from None

@@ -27,14 +27,14 @@ from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 import torch
-from tensordict import TensorDict
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs.actions import random_legal_actions
 from envs.spaces import arena_scales
 from league.bt import LEVEL_NAMES, BTLevel, ExpertTree, load_level
 from models.config import ModelConfig
-from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, build_policy
+from models.export import INPUTS as ONNX_INPUTS, NOISE_SHAPE, step_session
+from models.heads import gumbel_noise
+from models.policy import PolicyStep, build_policy
 from models.snapshots import load_policy_weights
 
 
@@ -106,6 +106,10 @@ class BTPlayer:
 class FrozenPolicy:
     """The policy network with the weights of a snapshot file, acting without gradients.
 
+    It acts through onnxruntime (``models.export.StepSession``, the step the collectors run and
+    ``league.export`` writes), about three times faster than torch at a batch of a few dozen agents.
+    Sampled actions take their Gumbel noise from the policy's own torch stream.
+
     ``refresh()`` reloads the file when it has changed since the last load:
     a league that rewrites a snapshot in place (atomically) swaps the weights
     every worker plays against at their next match.
@@ -117,21 +121,21 @@ class FrozenPolicy:
         memory (the learner's, in its evaluation rounds); ``name``: the players' (default: the file's)."""
         self.path = None if path is None else Path(path)
         self.name = name or (f"snapshot:{self.path.name}" if self.path is not None else "policy")
-        self.keys = PolicyKeys.for_group(None)
         with torch.random.fork_rng(devices=[]):  # building draws initial weights: the caller's stream is kept
-            self.policy = build_policy(model, self.keys)
-        self.acting = self.policy.acting()
+            self.policy = build_policy(model)
         self.policy.networks.requires_grad_(False)
-        self.exploration = ExplorationType.DETERMINISTIC if greedy else ExplorationType.RANDOM
+        self.greedy = greedy
         self._stamp: tuple[int, int] | None = None
-        self.rng_state = torch.Generator().manual_seed(0).get_state()  # its own stream: the worker's is untouched
+        self.generator = torch.Generator().manual_seed(0)  # its own stream: the worker's is untouched
+        self.step = PolicyStep(self.policy.networks)
+        self.session = step_session(model)
         if weights is not None:
             self.policy.networks.load_state_dict(weights)
         self.refresh()
 
     def seed(self, seed: int) -> None:
         """Restart the stream the policy samples its actions from."""
-        self.rng_state = torch.Generator().manual_seed(int(seed)).get_state()
+        self.generator.manual_seed(int(seed))
 
     def refresh(self) -> None:
         if self.path is None:
@@ -145,18 +149,16 @@ class FrozenPolicy:
     @torch.no_grad()
     def act(self, observations: Sequence[dict], hidden: torch.Tensor, cell: torch.Tensor):
         """Actions for a batch of observations with their LSTM states; returns (actions, hidden, cell)."""
-        keys = self.keys
         n = len(observations)
-        td = TensorDict({keys.observation_part(p): torch.from_numpy(np.stack([o[p] for o in observations]))
-                         for p in (*ENCODED_PARTS, MASKS_PART)}, batch_size=[n])
-        td.set(keys.is_init, torch.zeros(n, 1, dtype=torch.bool))
-        td.set(keys.hidden, hidden)
-        td.set(keys.cell, cell)
-        with torch.random.fork_rng(devices=[]), set_exploration_type(self.exploration):
-            torch.set_rng_state(self.rng_state)
-            self.acting(td)
-            self.rng_state = torch.get_rng_state()
-        return (td.get(keys.action).numpy(), td.get(("next", keys.hidden)), td.get(("next", keys.cell)))
+        feed = {part: np.stack([o[part] for o in observations]).astype(np.float32, copy=False)
+                for part in ONNX_INPUTS[:6]}
+        if self.greedy:
+            noise = np.zeros((n, *NOISE_SHAPE), np.float32)
+        else:
+            noise = gumbel_noise((n,), self.generator).numpy()
+        feed.update(h=hidden.numpy(), c=cell.numpy(), noise=noise)
+        action, _, _, h_out, c_out = self.session.run(self.step, feed)
+        return action, torch.from_numpy(h_out), torch.from_numpy(c_out)
 
 
 class PolicyPlayer:

@@ -23,17 +23,22 @@ state is an input and an output: the caller keeps it per agent and passes
 zeros at the start of a match (the ``is_init`` of training).
 
 :func:`export_onnx` writes the ONNX file with the metadata of
-:func:`export_metadata`; ``onnx`` and ``onnxruntime`` are the optional
-``export`` extra (``pip install -e '.[export]'``).
+:func:`export_metadata`; :class:`StepSession` traces the same step, with the
+weights as inputs, into an onnxruntime session in memory, through which the
+policy acts outside the loss (the collectors' :class:`models.policy.ActingStep`
+and every ``league.players.FrozenPolicy``).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import warnings
+import weakref
 from dataclasses import asdict
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -49,7 +54,6 @@ OPSET = 15  # the newest opset Unity's inference engine (Sentis / Inference Engi
 INPUTS = ("basic", "opponent", "env", "depth", "lidar", "head_masks", "h", "c", "noise")
 OUTPUTS = ("action", "log_prob", "value", "h_out", "c_out")
 NOISE_SHAPE = (NUM_HEADS, MAX_HEAD)
-EXPORT_INSTALL_HINT = "pip install -e '.[export]'"
 
 
 def input_shapes(lstm_size: int) -> dict[str, tuple[int, ...]]:
@@ -116,20 +120,26 @@ def export_metadata(config: ModelConfig, decision_hz: float, source: str = "") -
     }
 
 
-def export_onnx(networks: nn.Module, config: ModelConfig, path: str | os.PathLike, decision_hz: float = 10.0,
-                source: str = "", opset: int = OPSET):
-    """Write ``networks`` as an ONNX file at ``path`` (checked by ``onnx.checker``); returns the ModelProto."""
-    import onnx
-
+def _trace(networks: nn.Module, config: ModelConfig, f, opset: int = OPSET, weights_as_inputs: bool = False) -> None:
+    """Trace :class:`PolicyStep` over ``networks`` into ONNX at ``f`` (a path or a binary file object);
+    ``weights_as_inputs``: every weight stays an initializer a caller may override (no constant folding)."""
     module = PolicyStep(networks).eval()
     dynamic = {name: {0: "batch"} for name in (*INPUTS, *OUTPUTS)}
     with torch.no_grad(), warnings.catch_warnings():
         # the TorchScript exporter is deprecated in favour of the dynamo one, but it traces the loop over the
         # heads into a flat graph of plain opset-15 operators (docs/export.md)
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(module, example_inputs(config.lstm_size), str(path), input_names=list(INPUTS),
+        torch.onnx.export(module, example_inputs(config.lstm_size), f, input_names=list(INPUTS),
                           output_names=list(OUTPUTS), dynamic_axes=dynamic, opset_version=opset, dynamo=False,
-                          do_constant_folding=True)
+                          do_constant_folding=not weights_as_inputs, keep_initializers_as_inputs=weights_as_inputs)
+
+
+def export_onnx(networks: nn.Module, config: ModelConfig, path: str | os.PathLike, decision_hz: float = 10.0,
+                source: str = "", opset: int = OPSET):
+    """Write ``networks`` as an ONNX file at ``path`` (checked by ``onnx.checker``); returns the ModelProto."""
+    import onnx
+
+    _trace(networks, config, str(path), opset)
     model = onnx.load(str(path))
     for output in model.graph.output:  # the tracer leaves the state's width symbolic
         for dim, size in zip(output.type.tensor_type.shape.dim[1:], output_shapes(config.lstm_size)[output.name]):
@@ -141,3 +151,91 @@ def export_onnx(networks: nn.Module, config: ModelConfig, path: str | os.PathLik
     onnx.checker.check_model(model, full_check=True)
     onnx.save(model, str(path))
     return model
+
+
+def session_options(threads: int = 1):
+    """onnxruntime's options for one policy session: ``threads`` for its operators, quiet."""
+    import onnxruntime
+
+    options = onnxruntime.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    return options
+
+
+class StepSession:
+    """The decision step of one model config as an onnxruntime session whose weights are inputs: the graph
+    is traced once per process (about a second), and every call feeds the weights the network it runs holds
+    at that call, so that one session serves every network of the config and a network whose weights change
+    (the learner's, after an update; a snapshot reloaded) acts with its new weights at once.
+
+    This is how the policy acts outside the loss: the collectors' step (:class:`models.policy.ActingStep`)
+    and every frozen policy (``league.players.FrozenPolicy``). At a collector's or an evaluation's batch of a
+    few dozen agents it runs in about a third of the time of the same step in torch, whose cost there is the
+    per-operator overhead of the heads' chain of small operators (``benchmarks/policy.py``).
+    """
+
+    def __init__(self, config: ModelConfig, threads: int = 1):
+        import onnxruntime
+
+        from models.policy import PolicyKeys, PolicyNetworks
+
+        with torch.random.fork_rng(devices=[]):  # the tracing network's initial weights: the caller's stream is kept
+            networks = PolicyNetworks(config, PolicyKeys())
+        buffer = io.BytesIO()
+        _trace(networks, config, buffer, weights_as_inputs=True)
+        self.session = onnxruntime.InferenceSession(buffer.getvalue(), session_options(threads),
+                                                    providers=["CPUExecutionProvider"])
+        self.weight_names = tuple(w.name for w in self.session.get_overridable_initializers())
+        _WeightFeed(PolicyStep(networks), self.weight_names)  # raises if the graph names a tensor the step lacks
+        self._feeds: weakref.WeakKeyDictionary[PolicyStep, _WeightFeed] = weakref.WeakKeyDictionary()
+
+    def run(self, step: PolicyStep, inputs: dict[str, np.ndarray]) -> list[np.ndarray]:
+        """``OUTPUTS`` of ``step`` (over networks of this config) for ``inputs`` by name (``INPUTS``,
+        float32, one batch axis)."""
+        feed = self._feeds.get(step)
+        if feed is None:
+            feed = self._feeds[step] = _WeightFeed(step, self.weight_names)
+        return self.session.run(list(OUTPUTS), {**inputs, **feed.arrays()})
+
+
+class _WeightFeed:
+    """Where each weight the graph reads lives in a step (its module's parameter or buffer table), with the
+    numpy view of the tensor last found there: a view shares the tensor's memory, so an in-place update
+    (an optimizer step, ``load_state_dict``) reaches it, and a tensor put in its place (as TorchRL's weight
+    updates may do) is seen at the next call and viewed anew."""
+
+    def __init__(self, step: PolicyStep, names: tuple[str, ...]):
+        modules = dict(step.named_modules())
+        self.slots = []
+        for name in names:
+            owner, _, attr = name.rpartition(".")
+            module = modules.get(owner)
+            table = None if module is None else (
+                module._parameters if attr in module._parameters else module._buffers)
+            if table is None or table.get(attr) is None:
+                raise RuntimeError(f"the traced step reads a weight {name!r} that the policy does not have")
+            self.slots.append((name, table, attr))
+        self.seen: dict[str, tuple[torch.Tensor, int, np.ndarray]] = {}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        for name, table, attr in self.slots:
+            tensor = table[attr]
+            seen = self.seen.get(name)
+            if seen is None or seen[0] is not tensor or seen[1] != tensor.data_ptr():
+                seen = self.seen[name] = (tensor, tensor.data_ptr(), tensor.detach().numpy())
+            out[name] = seen[2]
+        return out
+
+
+_SESSIONS: dict[str, StepSession] = {}
+
+
+def step_session(config: ModelConfig) -> StepSession:
+    """The process's one :class:`StepSession` of ``config`` (one thread), traced at its first use."""
+    key = json.dumps(asdict(config), sort_keys=True)
+    if key not in _SESSIONS:
+        _SESSIONS[key] = StepSession(config)
+    return _SESSIONS[key]

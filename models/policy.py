@@ -37,6 +37,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -152,7 +153,7 @@ class Policy:
         fraction of the calls); it never reads a stored action."""
         k = self.keys
         return TensorDictModule(
-            ActingStep(self.networks),
+            ActingStep(self.networks, self.config),
             in_keys=[*(k.observation_part(p) for p in (*ENCODED_PARTS, MASKS_PART)), k.agent(k.hidden),
                      k.agent(k.cell), k.is_init],
             out_keys=[k.agent(k.action), k.agent(k.log_prob), k.agent(k.value), k.next_agent(k.hidden),
@@ -279,23 +280,38 @@ class ActingStep(nn.Module):
     actions sampled under ``ExplorationType.RANDOM`` (what TorchRL's collectors set) and greedy under any
     other exploration type or none (as ``ProbabilisticActor``'s default), the heads' log-probs summed.
 
+    It runs the step through onnxruntime (``models.export.StepSession``, the graph ``league.export``
+    writes, fed the networks' weights at every call), about three times faster than torch at a collector's
+    batch of a few dozen agents; the noise is drawn from torch's global stream, which the collectors seed.
+
     Why not ``actor`` + ``value_head``: the same numbers, but TorchRL's probabilistic actor and the
     tensordict plumbing between five modules cost more than the network itself at a collector's batch
     of a few dozen agents (``benchmarks/policy.py``, "acting step").
     """
 
-    def __init__(self, networks: PolicyNetworks):
+    def __init__(self, networks: PolicyNetworks, config: ModelConfig):
         super().__init__()
         self.step = PolicyStep(networks)
+        self.config = config
 
     def forward(self, basic, opponent, env, depth, lidar, head_masks, h, c, is_init):
+        from models.export import INPUTS, NOISE_SHAPE, step_session
+
         keep = ~is_init.bool()  # at the root ([*batch, 1]) or per agent: broadcast over the group and state
         while keep.ndim < h.ndim:
             keep = keep.unsqueeze(-1)
         h, c = torch.where(keep, h, 0.0), torch.where(keep, c, 0.0)
-        noise = gumbel_noise(h.shape[:-1]) if exploration_type() == ExplorationType.RANDOM else None
-        action, log_prob, value, h_out, c_out = self.step(basic, opponent, env, depth, lidar, head_masks, h, c,
-                                                          noise)
+        lead = h.shape[:-1]  # the graph has one batch axis: every leading axis is folded into it
+        if exploration_type() == ExplorationType.RANDOM:
+            noise = gumbel_noise(lead)
+        else:
+            noise = torch.zeros(*lead, *NOISE_SHAPE)
+        tensors = (basic, opponent, env, depth, lidar, head_masks, h, c, noise)
+        inputs = {name: np.ascontiguousarray(t.reshape(-1, *t.shape[len(lead):]).numpy(), np.float32)
+                  for name, t in zip(INPUTS, tensors)}
+        action, log_prob, value, h_out, c_out = (
+            torch.from_numpy(out).reshape(*lead, *out.shape[1:])
+            for out in step_session(self.config).run(self.step, inputs))
         return action, log_prob.sum(-1), value.unsqueeze(-1), h_out, c_out
 
 

@@ -15,25 +15,24 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-pytest.importorskip("onnx")
-pytest.importorskip("onnxruntime")
+import onnx
 
-import onnx  # noqa: E402
-
-from envs import AGENTS, parallel_env  # noqa: E402
-from envs.spaces import HEAD_NAMES, HEAD_OFFSETS, HEAD_SIZES, MASK_SIZE  # noqa: E402
-from league import export as export_cli  # noqa: E402
-from league.match import play_matches  # noqa: E402
-from league.onnx_player import OnnxModelError, OnnxPlayer, OnnxPolicy  # noqa: E402
-from league.players import make_player_factory  # noqa: E402
-from league.train.checkpoints import save_checkpoint  # noqa: E402
-from league.train.config import TrainConfig  # noqa: E402
-from models.config import load_model_config  # noqa: E402
-from models.export import INPUTS, NOISE_SHAPE, OPSET, export_onnx  # noqa: E402
-from models.fake_data import fake_batch, random_head_masks  # noqa: E402
-from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, PolicyStep, build_policy  # noqa: E402
-from models.rules import forbid_matrix  # noqa: E402
-from models.snapshots import save_policy_weights  # noqa: E402
+from envs import AGENTS, parallel_env
+from envs.actions import random_legal_actions
+from envs.spaces import HEAD_NAMES, HEAD_OFFSETS, HEAD_SIZES, MASK_SIZE
+from league import export as export_cli
+from league.match import play_matches
+from league.onnx_player import OnnxModelError, OnnxPlayer, OnnxPolicy
+from league.players import FrozenPolicy, make_player_factory
+from league.train.checkpoints import save_checkpoint
+from league.train.config import TrainConfig
+from models.config import load_model_config
+from models.export import INPUTS, NOISE_SHAPE, OPSET, export_onnx
+from models.heads import gumbel_noise
+from models.fake_data import fake_batch, random_head_masks
+from models.policy import ENCODED_PARTS, MASKS_PART, PolicyKeys, PolicyStep, build_policy
+from models.rules import forbid_matrix
+from models.snapshots import save_policy_weights
 
 ARENA = dict(map_size=(200.0, 160.0), max_steps=100)
 RECORDED_STEPS = 1000  # env steps of both agents: 2,000 decisions
@@ -315,16 +314,31 @@ def test_a_corrupt_or_foreign_onnx_file_is_refused_naming_what_is_missing(small,
         OnnxPolicy(tmp_path / "none.onnx")
 
 
-def test_without_onnx_the_export_names_the_extra_to_install(monkeypatch, tmp_path):
-    import builtins
+def test_a_frozen_policy_acts_through_onnxruntime_as_the_torch_step_would(arena, small):
+    """Evaluation and the league's opponents act through the session FrozenPolicy traces: the torch step's
+    actions, sampled from the same stream (the policy's seed) or greedy, and its LSTM state, carried."""
+    policy = small[0]
+    observations = []
+    obs, _ = arena.reset(seed=5)
+    rng = np.random.default_rng(5)
+    while len(observations) < 12:
+        observations += [obs[a] for a in AGENTS]
+        acts = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in AGENTS]))
+        obs, *_ = arena.step(dict(zip(AGENTS, acts)))
+    stacked = _stack(observations)
+    step = PolicyStep(policy.networks)
+    for greedy in (False, True):
+        frozen = FrozenPolicy(policy.config, None, greedy=greedy, weights=policy.networks.state_dict())
+        frozen.seed(11)
+        stream = torch.Generator().manual_seed(11)
+        h = c = torch.zeros(len(observations), policy.config.lstm_size)
+        for k in range(3):
+            actions, h_out, c_out = frozen.act(observations, h, c)
+            noise = np.zeros((len(observations), *NOISE_SHAPE), np.float32) if greedy else gumbel_noise(
+                (len(observations),), stream).numpy()
+            expected = _torch_step(step, stacked, h.numpy(), c.numpy(), noise)
+            where = f"{'greedy' if greedy else 'sampled'}, step {k}"
+            assert np.array_equal(actions, expected[0]), f"{where}: actions differ"
+            assert np.abs(h_out.numpy() - expected[3]).max() <= TOL and np.abs(c_out.numpy() - expected[4]).max() <= TOL
+            h, c = h_out, c_out
 
-    real = builtins.__import__
-
-    def no_onnx(name, *args, **kwargs):
-        if name in ("onnx", "onnxruntime"):
-            raise ImportError(name)
-        return real(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_onnx)
-    with pytest.raises(SystemExit, match=r"needs onnx and onnxruntime: pip install -e '\.\[export\]'"):
-        export_cli.main([str(tmp_path / "any.pt"), "--out", str(tmp_path / "x.onnx")])

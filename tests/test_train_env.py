@@ -236,6 +236,40 @@ def test_training_batches_carry_the_depth_image_in_half_precision(small):
     assert depth.dtype == torch.float16 and env.observation_spec["player", "observation", "depth"].dtype == torch.float16
 
 
+def test_the_acting_step_acts_with_the_weights_its_network_holds_at_each_call(small):
+    """The acting step runs through onnxruntime with the weights fed at every call: an optimizer's in-place
+    update and weights swapped in from outside (TorchRL's ``to_module``, as its weight updates do) both
+    reach the next decision, which agrees with the torch value network every time."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from models.fake_data import fake_batch
+
+    policy = build_policy(small)
+    acting = policy.acting()
+    td = fake_batch(policy.keys, (6,), small.lstm_size)
+    k = policy.keys
+
+    def values():
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return acting(td.clone()).get(k.agent(k.value)), policy.value(td.clone()).get(k.agent(k.value))
+
+    before, expected = values()
+    torch.testing.assert_close(before, expected, rtol=1e-5, atol=1e-5)
+    with torch.no_grad():
+        for p in policy.networks.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    after, expected = values()
+    assert (after - before).abs().max() > 1e-3
+    torch.testing.assert_close(after, expected, rtol=1e-5, atol=1e-5)
+    swapped = TensorDict.from_module(policy.networks).data.apply(lambda t: t * 0.5)
+    with swapped.to_module(policy.networks):
+        halved, expected = values()
+        torch.testing.assert_close(halved, expected, rtol=1e-5, atol=1e-5)
+    assert (halved - after).abs().max() > 1e-3
+    torch.testing.assert_close(values()[0], after, rtol=1e-5, atol=1e-5)  # and back
+
+
 def test_the_acting_step_gives_the_actors_and_the_value_heads_numbers_and_never_scores_a_stored_action(
         small, monkeypatch):
     """Collection and evaluation run ``Policy.acting()``, one plain-tensor step: it must act as the TorchRL
