@@ -96,15 +96,33 @@ class OnnxPlayer:
         self.rng = np.random.default_rng(0)
         self.h = np.zeros((1, policy.lstm_size), np.float32)
         self.c = np.zeros((1, policy.lstm_size), np.float32)
-        self._zero_noise = np.zeros((1, *NOISE_SHAPE), np.float32)
 
     def reset(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
         self.h[:] = 0.0
         self.c[:] = 0.0
 
+    @property
+    def batch_key(self) -> int:
+        return id(self.policy)
+
+    @staticmethod
+    def act_batch(players: list[OnnxPlayer], observations: list[dict]) -> list[np.ndarray]:
+        """The actions of players of one model, in one session call (``league.players.act_all``); each
+        keeps its own state and noise stream, so a player acts as it would alone."""
+        obs = {name: np.stack([np.asarray(o[name]) for o in observations]) for name in INPUTS[:6]}
+        noise = np.stack([p._noise() for p in players])
+        h = np.concatenate([p.h for p in players])
+        c = np.concatenate([p.c for p in players])
+        action, _, _, h, c = players[0].policy.run(obs, h, c, noise)
+        for j, player in enumerate(players):
+            player.h, player.c = h[j:j + 1].copy(), c[j:j + 1].copy()
+        return [a.astype(np.int64) for a in action]
+
+    def _noise(self) -> np.ndarray:
+        if self.greedy:
+            return np.zeros(NOISE_SHAPE, np.float32)
+        return self.rng.gumbel(size=NOISE_SHAPE).astype(np.float32)
+
     def act(self, observation: dict) -> np.ndarray:
-        obs = {name: np.asarray(observation[name])[None] for name in INPUTS[:6]}
-        noise = self._zero_noise if self.greedy else self.rng.gumbel(size=(1, *NOISE_SHAPE)).astype(np.float32)
-        action, _, _, self.h, self.c = self.policy.run(obs, self.h, self.c, noise)
-        return action[0].astype(np.int64)
+        return self.act_batch([self], [observation])[0]

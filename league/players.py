@@ -46,7 +46,10 @@ class Player(Protocol):
     when it never looks at the depth image (the arena then skips rendering it,
     ``league.match.depth_agents``), and ``play_in(arena)``,
     which the runner calls before each match with the arena's config (a BT
-    decodes its observation with that arena's scales)."""
+    decodes its observation with that arena's scales). Players that carry a
+    ``batch_key`` act through their class's ``act_batch(players, observations)``,
+    all those of one key in one call (``act_all``: one forward pass of a network
+    for every lane)."""
 
     def reset(self, seed: int | None) -> None:
         """Start a match; all the player's randomness comes from seed."""
@@ -177,27 +180,39 @@ class PolicyPlayer:
         self.hidden.zero_()
         self.cell.zero_()
 
+    @property
+    def batch_key(self) -> int:
+        return id(self.frozen)
+
+    @staticmethod
+    def act_batch(players: Sequence[PolicyPlayer], observations: Sequence[dict]) -> list[np.ndarray]:
+        """The actions of players of one frozen policy, in one forward pass; each keeps its own state."""
+        hidden = torch.stack([p.hidden for p in players])
+        cell = torch.stack([p.cell for p in players])
+        actions, hidden, cell = players[0].frozen.act(observations, hidden, cell)
+        for j, player in enumerate(players):
+            player.hidden, player.cell = hidden[j], cell[j]
+        return list(actions)
+
     def act(self, observation: dict) -> np.ndarray:
-        return act_all([self], [observation])[0]
+        return self.act_batch([self], [observation])[0]
 
 
 def act_all(players: Sequence[Player], observations: Sequence[dict]) -> list[np.ndarray]:
-    """Each player's action for its observation; policy players of one network act in one batch."""
+    """Each player's action for its observation; players of one ``batch_key`` (policy players of one
+    network, ONNX players of one model) act in one batch."""
     actions: list[np.ndarray | None] = [None] * len(players)
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple[type, int], list[int]] = {}
     for i, player in enumerate(players):
-        if isinstance(player, PolicyPlayer):
-            groups.setdefault(id(player.frozen), []).append(i)
-        else:
+        key = getattr(player, "batch_key", None)
+        if key is None:
             actions[i] = player.act(observations[i])
-    for members in groups.values():
-        frozen = players[members[0]].frozen
-        hidden = torch.stack([players[i].hidden for i in members])
-        cell = torch.stack([players[i].cell for i in members])
-        acts, hidden, cell = frozen.act([observations[i] for i in members], hidden, cell)
-        for j, i in enumerate(members):
-            players[i].hidden, players[i].cell = hidden[j], cell[j]
-            actions[i] = acts[j]
+        else:
+            groups.setdefault((type(player), key), []).append(i)
+    for (kind, _), members in groups.items():
+        acted = kind.act_batch([players[i] for i in members], [observations[i] for i in members])
+        for i, action in zip(members, acted):
+            actions[i] = action
     return actions
 
 

@@ -342,3 +342,27 @@ def test_a_frozen_policy_acts_through_onnxruntime_as_the_torch_step_would(arena,
             assert np.abs(h_out.numpy() - expected[3]).max() <= TOL and np.abs(c_out.numpy() - expected[4]).max() <= TOL
             h, c = h_out, c_out
 
+
+def test_onnx_players_of_one_model_act_in_one_batch_as_they_would_alone(arena, small):
+    """act_all runs the ONNX players of one model in one session call (every lane of an evaluation): each
+    keeps its own LSTM state and noise stream, sampled or greedy, so it acts as it would alone."""
+    from league.players import act_all
+
+    session = OnnxPolicy(small[2])
+    obs, _ = arena.reset(seed=3)
+    rng = np.random.default_rng(3)
+    observations = []
+    while len(observations) < 4:
+        observations += [obs[a] for a in AGENTS]
+        acts = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in AGENTS]))
+        obs, *_ = arena.step(dict(zip(AGENTS, acts)))
+    alone = [OnnxPlayer(session, greedy=g) for g in (False, False, True, False)]
+    together = [OnnxPlayer(session, greedy=g) for g in (False, False, True, False)]
+    for k, (a, b) in enumerate(zip(alone, together)):
+        a.reset(k)
+        b.reset(k)
+    for step in range(3):  # the state carries over steps, per player
+        expected = [p.act(o) for p, o in zip(alone, observations)]
+        for e, g in zip(expected, act_all(together, observations)):
+            np.testing.assert_array_equal(e, g)
+    assert len({tuple(e) for e in expected}) > 1
