@@ -1,7 +1,7 @@
 """Speed of the training loop: end to end, and collection against the raw env.
 
     python benchmarks/train_throughput.py [--updates N] [--lanes N] [--model default|small] [--skip-train]
-                                          [--modes sync async ray] [KEY=VALUE ...]
+                                          [--modes sync async async2 ray] [KEY=VALUE ...]
     # KEY=VALUE: overrides of every end-to-end run's config, e.g. algo.epochs=1
 
 Prints three figures, in agent-steps/s (a frame is one step of one match, two agents acting):
@@ -15,7 +15,9 @@ Prints three figures, in agent-steps/s (a frame is one step of one match, two ag
 * end to end: ``league.train.loop.train`` with the default config (mirror self-play on the
   paper's map, the default network) for ``--updates`` updates, wall time of the loop, in each
   mode of ``MODES``: synchronous PPO over 2 worker processes (the default), asynchronous
-  (``algo=impala``: one worker collecting while the learner learns, V-trace) and the Ray
+  (``algo=impala``: one worker collecting while the learner learns, V-trace), the same with two
+  collecting workers at a lower priority than the learner (``async2``: ``collector.workers=2
+  collector.worker_nice=10``) and the Ray
   backend (``collector=ray``: the synchronous setup with its 2 workers as actors of a local
   2-CPU Ray instance). The first update of each run (starting the workers) is not timed.
 """
@@ -125,6 +127,8 @@ MODES = {
     "sync": [],
     # conf/collector/async.yaml: one worker of 32 lanes, the same 4,096-frame batches as sync's 2 x 16
     "async": ["algo=impala", "collector=async"],
+    # two such workers, niced: the learner runs first and they take every cycle it leaves
+    "async2": ["algo=impala", "collector=async", "collector.workers=2", "collector.worker_nice=10"],
     "ray": ["collector=ray", "collector.ray_num_cpus=2"],
 }
 
@@ -164,13 +168,13 @@ def main() -> None:
             continue
         result = train_rate(args.updates, [*MODES[mode], *args.overrides])
         rates[mode] = result["agent_steps_per_s"]
-        print(f"end to end, {mode:5s} ({' '.join(MODES[mode] + args.overrides) or 'default config'}; {os.cpu_count()} "
+        print(f"end to end, {mode:6s} ({' '.join(MODES[mode] + args.overrides) or 'default config'}; {os.cpu_count()} "
               f"cores, {args.updates} updates of {result['frames_per_batch']} frames): "
               f"{result['agent_steps_per_s']:8,.0f} agent-steps/s")
         print(f"  waiting for collection {result['collect']:,.0f}, learning {result['learn']:,.0f} agent-steps/s "
               f"(medians of each phase's own rate)")
     if "sync" in rates:
-        for mode in ("async", "ray"):
+        for mode in ("async", "async2", "ray"):
             if mode in rates:
                 print(f"{mode} / sync: {rates[mode] / rates['sync']:.2f}")
 

@@ -103,6 +103,8 @@ def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
     ("league.bt=-0.5", "league.bt=-0.5"),
     ("league.pfsp_weighting=steep", "league.pfsp_weighting='steep'"),
     ("collector.backend=slurm", "collector.backend"),
+    ("collector.worker_nice=-5", "collector.worker_nice=-5"),
+    ("collector.worker_nice=20", "collector.worker_nice=20"),
     (("collector.workers=0", "algo.mode=async"), "collector.workers"),
     (("collector.workers=0", "collector.backend=ray"), "collector.workers"),
     ("+algo.entropy_head_coeffs.trigger=2.0", "algo.entropy_head_coeffs"),

@@ -47,6 +47,30 @@ def _raylets() -> int:
     return len(found.stdout.split())
 
 
+def test_async_workers_run_at_the_niceness_asked_and_the_learner_at_its_own():
+    """collector.worker_nice lowers the workers' priority only: two async workers then take the cycles the
+    learner leaves (README, "Speed"), and the learner is never slowed by them."""
+    from envs import make_config
+    from league.train.collection import make_collector
+    from league.train.config import AlgoConfig, CollectorConfig, TrainConfig
+    from models.config import load_model_config
+    from models.policy import build_policy
+
+    config = TrainConfig(env=make_config(map_size=(200.0, 160.0), max_steps=20), model=load_model_config("small"),
+                         algo=AlgoConfig(mode="async"),
+                         collector=CollectorConfig(workers=2, lanes=2, steps_per_batch=8, worker_nice=3))
+    learner_nice = os.getpriority(os.PRIO_PROCESS, 0)
+    collector = make_collector(config, build_policy(config.model).acting(), seed=0)
+    try:
+        assert next(iter(collector)).numel() == 2 * 8
+        workers = [process.pid for process in collector.procs]
+        assert len(workers) == 2
+        assert [os.getpriority(os.PRIO_PROCESS, pid) for pid in workers] == [learner_nice + 3] * 2
+        assert os.getpriority(os.PRIO_PROCESS, 0) == learner_nice
+    finally:
+        collector.shutdown()
+
+
 def test_a_ray_run_on_a_local_cluster_records_its_matches_and_stops_the_cluster(tmp_path):
     pytest.importorskip("ray", reason="collector=ray needs Ray: pip install -e '.[ray]'")
     run_dir = tmp_path / "run"

@@ -36,6 +36,19 @@ def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: 
     return TransformedEnv(env, Compose(InitTracker(), primer))
 
 
+def _worker_env(nice: int, make_env, **kwargs):
+    """``make_env(**kwargs)``, in a worker process after raising its niceness once by ``nice`` (never in
+    the learner's own process, should the collector build an env there)."""
+    global _NICED
+    if nice and not _NICED and multiprocessing.parent_process() is not None:
+        os.nice(nice)
+        _NICED = True
+    return make_env(**kwargs)
+
+
+_NICED = False  # whether this (worker) process has raised its niceness
+
+
 def make_collector(config: TrainConfig, actor: TensorDictModule, seed: int):
     """The TorchRL collector of ``config.collector``: endless, ``frames_per_batch`` frames per batch.
 
@@ -78,7 +91,8 @@ def _make_collector(config: TrainConfig, actor: TensorDictModule, seed: int,
                               total_frames=-1, use_buffers=True)
     else:
         # Each worker's env seeded apart from the start: the collector resets its envs before set_seed.
-        make_envs = [functools.partial(make_env, seed=seed + 1000 * i) for i in range(c.workers)]
+        make_envs = [functools.partial(_worker_env, c.worker_nice, make_env, seed=seed + 1000 * i)
+                     for i in range(c.workers)]
         collector = Collector(make_envs, actor, backend="process", num_collectors=c.workers, sync=sync,
                               frames_per_batch=config.frames_per_batch, total_frames=-1, use_buffers=True,
                               track_policy_version=True,

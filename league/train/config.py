@@ -79,6 +79,9 @@ class CollectorConfig:
     workers: int = 2  # collector worker processes (TorchRL, synchronous); 0 collects in the learner process
     lanes: int = 16  # matches each worker plays side by side (one batched env)
     steps_per_batch: int = 128  # steps of every lane per batch (TrainConfig.frames_per_batch)
+    # added to the niceness of each worker process (process backend): with more workers than the cores
+    # the learner leaves free, the learner then runs first and the workers take the time it waits
+    worker_nice: int = 0
     total_frames: int = 200_000_000  # env steps (frames) of the whole run; a frame is one step of one match
     # process: worker processes on this machine; ray: TorchRL's RayCollector, one Ray actor per worker
     backend: str = "process"
@@ -321,6 +324,7 @@ def check(config: TrainConfig) -> None:
     _need(c.workers >= 0, "collector.workers", c.workers, ">= 0 (0: collect in the learner process)")
     _need(c.lanes >= 1, "collector.lanes", c.lanes, ">= 1")
     _need(c.steps_per_batch >= 1, "collector.steps_per_batch", c.steps_per_batch, ">= 1")
+    _need(0 <= c.worker_nice <= 19, "collector.worker_nice", c.worker_nice, "in [0, 19] (a niceness increment)")
     _need(c.backend in ("process", "ray"), "collector.backend", c.backend, "process or ray")
     if c.backend == "ray":
         _need(c.workers >= 1, "collector.workers", c.workers, ">= 1 with collector.backend=ray")
