@@ -36,6 +36,9 @@ def make_match_env(arena: ArenaConfig, lanes: int, league: LeagueConfig, model: 
     return TransformedEnv(env, Compose(InitTracker(), primer))
 
 
+_NICED = False  # whether this (worker) process has raised its niceness
+
+
 def _worker_env(nice: int, make_env, **kwargs):
     """``make_env(**kwargs)``, in a worker process after raising its niceness once by ``nice`` (never in
     the learner's own process, should the collector build an env there)."""
@@ -44,9 +47,6 @@ def _worker_env(nice: int, make_env, **kwargs):
         os.nice(nice)
         _NICED = True
     return make_env(**kwargs)
-
-
-_NICED = False  # whether this (worker) process has raised its niceness
 
 
 def make_collector(config: TrainConfig, actor: TensorDictModule, seed: int):
