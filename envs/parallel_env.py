@@ -14,6 +14,7 @@ from envs import spaces as sp
 from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
 from envs.settled import generate_settled_map
 from envs.config import ArenaConfig, make_config
+from envs.layout import SHOT_FIELDS
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
@@ -98,6 +99,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._actions = np.zeros((NUM_AGENTS, sp.NUM_HEADS), dtype=np.int64)
         self._sizes = np.array(sp.HEAD_SIZES, dtype=np.int64)
         self._staged = np.zeros_like(self._actions)
+        self._last_agents: list[str] = []  # the agents of the last reset or step (observations(), infos())
 
     def observation_space(self, agent: str):
         return self.observation_spaces[agent]
@@ -161,8 +163,8 @@ class ArenaParallelEnv(ParallelEnv):
                         depth=[a in depth_agents for a in self.possible_agents], spawn_distance=spawn_distance,
                         intel_ping_s=intel_ping_s, penalty_scale=float(penalty_scale))
         self._np_random = rng
-        self.agents = list(self.possible_agents)
-        return self._observations(), self._infos(None)
+        self.agents = self._last_agents = list(self.possible_agents)
+        return self._observations(self.agents), self._infos(None, self.agents)
 
     def _check_agents(self, option: str, agents: Any, meaning: str) -> None:
         if (isinstance(agents, (str, bytes)) or not isinstance(agents, (list, tuple, set, frozenset))
@@ -175,22 +177,51 @@ class ArenaParallelEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode; call reset() first")
         self._validate(actions)
         core = self.core
-        core.step(self._actions)
-        obs = self._observations()
+        names = self.agents
+        self._advance()
         rewards = core.rewards
         done, trunc = core.terminated, core.truncated
-        names = self.agents
-        winner = core.winner()
-        out = (
-            obs,
+        return (
+            self._observations(names),
             {a: float(rewards[i]) for i, a in enumerate(names)},
             {a: done for a in names},
             {a: trunc for a in names},
-            self._infos(winner),
+            self._infos(core.winner(), names),
         )
-        if done or trunc:
+
+    def step_array(self, actions: np.ndarray) -> None:
+        """``step`` for a runner that reads the core's arrays (``league.match``): both agents' actions as one
+        ``(2, NUM_HEADS)`` integer array in ``possible_agents`` order, checked as ``step`` checks them, and
+        no dicts built. ``observations()`` and ``infos()`` give what ``step`` would have returned."""
+        if not self.agents:
+            raise RuntimeError("step_array() called on a finished episode; call reset() first")
+        if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.shape == self._actions.shape
+                and (actions.view(np.uint64) < self._sizes).all()):
+            try:
+                by_agent = {agent: actions[i] for i, agent in enumerate(self.possible_agents)}
+            except (TypeError, IndexError, KeyError):
+                raise ValueError(f"step_array: actions {actions!r}, expected a ({NUM_AGENTS}, {sp.NUM_HEADS}) integer "
+                                 f"array, one row per agent in order {self.possible_agents}") from None
+            self._validate(by_agent)
+            actions = self._actions
+        self._advance(actions)
+
+    def _advance(self, actions: np.ndarray | None = None) -> None:
+        """Step the core with checked actions (the staged ones by default); an episode that ends leaves
+        ``agents`` empty."""
+        core = self.core
+        core.step(self._actions if actions is None else actions)
+        self._last_agents = self.agents
+        if core.terminated or core.truncated:
             self.agents = []
-        return out
+
+    def observations(self) -> dict[str, dict[str, np.ndarray]]:
+        """The observations of the last reset or step, by agent, as fresh arrays."""
+        return self._observations(self._last_agents)
+
+    def infos(self) -> dict[str, dict[str, Any]]:
+        """The infos of the last reset or step, by agent (``INFO_KEYS``)."""
+        return self._infos(self.core.winner(), self._last_agents)
 
     def _validate(self, actions: dict[str, Any]) -> None:
         """Copy the actions into the buffer, or raise ValueError and change nothing."""
@@ -245,14 +276,14 @@ class ArenaParallelEnv(ParallelEnv):
                              f"[0, {sp.HEAD_SIZES[h] - 1}] ({', '.join(sp.HEADS[h].values)})")
         return ints
 
-    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
+    def _observations(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
         c = self.core
         # Fresh arrays: a caller keeping an observation must not see it change on the next step.
         parts = {"basic": c.basic.copy(), "opponent": c.opponent.copy(), "env": c.env.copy(),
                  "depth": c.depth.copy(), "lidar": c.lidar.copy(), "head_masks": c.masks.copy()}
-        return {agent: {key: value[i] for key, value in parts.items()} for i, agent in enumerate(self.agents)}
+        return {agent: {key: value[i] for key, value in parts.items()} for i, agent in enumerate(agents)}
 
-    def _infos(self, winner: int | None) -> dict[str, dict[str, Any]]:
+    def _infos(self, winner: int | None, agents: list[str]) -> dict[str, dict[str, Any]]:
         """Per-step facts for measurement, by agent, as fixed-shape numbers (TorchRL turns every info key
         into a spec): see INFO_KEYS. Fresh arrays, each built once for both agents."""
         c = self.core
@@ -276,7 +307,7 @@ class ArenaParallelEnv(ParallelEnv):
             "hits": _hits_by_part(shots[i, :counts[i]]),
             "kill": winner == i,
             "winner": won,
-        } for i, agent in enumerate(self.agents)}
+        } for i, agent in enumerate(agents)}
 
     def render(self):
         if self.render_mode is None:
@@ -296,7 +327,7 @@ def _hits_by_part(shots: np.ndarray) -> np.ndarray:
     """Rounds that hit each body part (PART_NAMES order) this step."""
     if not len(shots):  # most steps: no round fired
         return np.zeros(len(PART_NAMES), np.int64)
-    parts = shots[:, 6]
+    parts = shots[:, SHOT_FIELDS.index("part")]
     return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
 

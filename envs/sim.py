@@ -102,6 +102,8 @@ def mark_visited_kernel(st, visits, x0, y0, w, h, rooms, room_visits):
 # A map's derived read-only grids (the rays' max-mipmap pyramid, the 2 m pooled grids), built once per
 # map: arenas of one map side by side (a match runner's lanes) share them instead of each taking ~0.2 s.
 _MAP_GRIDS: "weakref.WeakKeyDictionary[ArenaMap, tuple]" = weakref.WeakKeyDictionary()
+# ... and its navmesh search areas (ArenaCore._search_area), by area: read-only too
+_SEARCH_AREAS: "weakref.WeakKeyDictionary[ArenaMap, dict]" = weakref.WeakKeyDictionary()
 
 
 def _map_grids(arena_map: ArenaMap) -> tuple:
@@ -448,22 +450,32 @@ class ArenaCore:
         c = self.config.nsrl.search_cell_m
         nx, ny = max(1, int((x1 - x0) // c)), max(1, int((y1 - y0) // c))
         if self._search_key != (x0, y0, nx, ny):  # a new area: its cell centres and which are walkable
+            self._search_key = (x0, y0, nx, ny)
+            self._search_cell = ((x1 - x0) / nx, (y1 - y0) / ny)
+            (self._search_centres, self._search_walkable, self._search_rooms,
+             self._search_room_goals) = self._search_area((x0, y0, x1, y1), nx, ny)
+        self._search_visits = np.zeros((NUM_AGENTS, ny, nx), dtype=np.int64)
+        self._search_room_visits = np.zeros((NUM_AGENTS, len(self._search_rooms)), dtype=np.int64)
+
+    def _search_area(self, area: tuple, nx: int, ny: int) -> tuple:
+        """(cell centres (ny, nx, 2), which are walkable, rooms, their goals) of a search area, made once per
+        map and area: the arenas of one map (a runner's lanes) share them, as they share ``_map_grids``."""
+        cache = _SEARCH_AREAS.setdefault(self.map, {})
+        key = (*area, nx, ny)
+        if key not in cache:
+            x0, y0, x1, y1 = area
             xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
             ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
-            self._search_centres = np.stack(np.meshgrid(xs, ys), axis=-1)
+            centres = np.stack(np.meshgrid(xs, ys), axis=-1)
             # a goal counts only where a path leads: a cell or a room the navmesh cannot reach would hold
             # the search there for the rest of the match
             reached = self.navmesh.on_main_piece
-            self._search_walkable = np.array([[not _blocked_at(self.map.blocked, self.cell_size, x, y)
-                                               and reached(x, y) for x, y in row]
-                                              for row in self._search_centres], bool)
-            self._search_key = (x0, y0, nx, ny)
-            self._search_cell = ((x1 - x0) / nx, (y1 - y0) / ny)
-            rooms, goals = search_rooms(self.map.roofs, self.indoor_spots, (x0, y0, x1, y1))
+            walkable = np.array([[not _blocked_at(self.map.blocked, self.cell_size, x, y) and reached(x, y)
+                                  for x, y in row] for row in centres], bool)
+            rooms, goals = search_rooms(self.map.roofs, self.indoor_spots, area)
             keep = np.array([reached(x, y) for x, y in goals], bool).reshape(-1)
-            self._search_rooms, self._search_room_goals = rooms[keep], goals[keep]
-        self._search_visits = np.zeros((NUM_AGENTS, ny, nx), dtype=np.int64)
-        self._search_room_visits = np.zeros((NUM_AGENTS, len(self._search_rooms)), dtype=np.int64)
+            cache[key] = centres, walkable, rooms[keep], goals[keep]
+        return cache[key]
 
     @property
     def search_visits(self) -> np.ndarray:

@@ -48,11 +48,13 @@ import numpy as np
 
 from envs import AGENTS, ArenaConfig, make_config
 from envs import spaces as sp
+from envs.layout import SHOT_FIELDS
 from envs.parallel_env import ArenaParallelEnv, build_map
 from league.players import Player, PlayerFactory, act_all
 
 A, B = 0, 1  # player A (the learner, the player measured) and player B (its opponent)
 WIN, DRAW, LOSS = 1, 0, -1  # a match's outcome, from player A's side
+SHOT_PART = SHOT_FIELDS.index("part")  # the column of a round's record that names the part it hit (-1: none)
 
 
 @dataclass(frozen=True)
@@ -214,14 +216,36 @@ class _InPlay:
     players: tuple  # (player A, player B); None: acted from outside
     names: tuple[str, str]
     agents: tuple[str, str]  # the agent of player A, of player B
-    observations: dict
-    infos: dict
+    arena: ArenaParallelEnv
     options: dict  # the reset options it was played with
     region: int
     shots: list = field(default_factory=lambda: [0, 0])
     hits: list = field(default_factory=lambda: [0, 0])
     recorder: object = None  # league.replay.ReplayRecorder, when replays are kept
     outcome: MatchOutcome | None = None  # once over
+    _observations: dict | None = None  # built from the arena's arrays when first asked for, once a step
+    _infos: dict | None = None
+
+    def __post_init__(self):
+        # the agents' indices in the arena, player A's first: the rows of the core's arrays, by player
+        self.order = np.array([AGENTS.index(agent) for agent in self.agents])
+
+    @property
+    def observations(self) -> dict:
+        """The last observation of each agent (``ArenaParallelEnv.observations``)."""
+        if self._observations is None:
+            self._observations = self.arena.observations()
+        return self._observations
+
+    @property
+    def infos(self) -> dict:
+        """The last step's infos of each agent (``ArenaParallelEnv.infos``)."""
+        if self._infos is None:
+            self._infos = self.arena.infos()
+        return self._infos
+
+    def stepped(self) -> None:
+        self._observations = self._infos = None
 
 
 class MatchLanes:
@@ -265,10 +289,9 @@ class MatchLanes:
                    "depth_agents": depth_agents(players, spec.side_a, self.every_depth)}
         if spec.region is not None:
             options["region"] = spec.region
-        observations, infos = arena.reset(seed=spec.seed, options=options)
+        arena.reset(seed=spec.seed, options=options)
         agents = (AGENTS[spec.side_a], AGENTS[1 - spec.side_a])
-        playing = _InPlay(index, spec, tuple(players), tuple(names), agents, observations, infos, options,
-                          int(infos[AGENTS[0]]["region"]))
+        playing = _InPlay(index, spec, tuple(players), tuple(names), agents, arena, options, arena.core.region)
         if self.replays is not None:
             from league.replay import ReplayRecorder
 
@@ -294,29 +317,41 @@ class MatchLanes:
             out[lane, k] = action
         return out
 
-    def step(self, lane: int, actions: np.ndarray) -> tuple[dict, dict]:
-        """One decision of the lane's match, ``actions[A]`` and ``actions[B]``; returns the arena's
-        (rewards, infos) by agent. When the match ends, the lane's ``outcome`` is set."""
+    def step(self, lane: int, actions: np.ndarray) -> None:
+        """One decision of the lane's match, ``actions[A]`` and ``actions[B]``. The arena steps on arrays
+        (``ArenaParallelEnv.step_array``): the observations and infos by agent are built only when asked
+        for (``observation``, ``infos``), and a runner reads what it needs from the core's arrays
+        (``core``, ``order``). When the match ends, the lane's ``outcome`` is set."""
         playing = self.playing[lane]
         arena = self.arenas[lane]
-        agents = playing.agents
-        playing.observations, rewards, terminated, truncated, playing.infos = arena.step(
-            {agents[A]: actions[A], agents[B]: actions[B]})
+        by_agent = np.empty_like(arena._actions)
+        by_agent[playing.order] = actions
+        arena.step_array(by_agent)
+        playing.stepped()
         if playing.recorder is not None:
-            by_agent = (A, B) if playing.spec.side_a == 0 else (B, A)
-            playing.recorder.record(np.stack([actions[k] for k in by_agent]),
-                                    tuple(playing.players[k] for k in by_agent))
+            playing.recorder.record(by_agent, tuple(playing.players[k] for k in np.argsort(playing.order)))
+        core = arena.core
         for k in (A, B):
-            info = playing.infos[agents[k]]
-            playing.shots[k] += int(info["num_shots"])
-            playing.hits[k] += int(info["hits"].sum())
+            agent = playing.order[k]
+            fired = int(core.n_shots[agent])
+            if fired:
+                playing.shots[k] += fired
+                playing.hits[k] += int((core.shots[agent, :fired, SHOT_PART] >= 0).sum())
         if not arena.agents:
             self._finish(lane)
-        return rewards, playing.infos
+
+    def infos(self, lane: int) -> dict:
+        """The infos by agent of the lane's last reset or step (``ArenaParallelEnv.infos``)."""
+        return self.playing[lane].infos
+
+    def order(self, lane: int) -> np.ndarray:
+        """The arena's agent indices of the lane's players, A's first: their rows in the core's arrays."""
+        return self.playing[lane].order
 
     def _finish(self, lane: int) -> None:
         playing = self.playing[lane]
-        winner_agent = int(playing.infos[AGENTS[0]]["winner"])
+        winner = self.arenas[lane].core.winner()
+        winner_agent = -1 if winner is None else winner
         playing.outcome = MatchOutcome(
             index=playing.index, seed=playing.spec.seed, region=playing.region, players=playing.names,
             side_a=playing.spec.side_a, outcome=outcome_of(winner_agent, playing.spec.side_a),
@@ -385,9 +420,9 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
     while active:
         actions = pool.act(active)
         for lane in active:
-            _, infos = pool.step(lane, actions[lane])
+            pool.step(lane, actions[lane])
             if on_step is not None:
-                on_step(pool, lane, infos)
+                on_step(pool, lane, pool.infos(lane))
             done = pool.outcome(lane)
             if done is not None:
                 outcomes[done.index] = done

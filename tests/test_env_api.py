@@ -145,3 +145,43 @@ def test_an_agent_outside_depth_agents_reads_zeros_and_nothing_else_changes():
     obs_p, _ = partial.reset(seed=4)
     obs_f, _ = full.reset(seed=4)
     assert np.array_equal(obs_p["player_0"]["depth"], obs_f["player_0"]["depth"])
+
+
+def _same(a, b) -> bool:
+    """Nested dicts of arrays and numbers equal, key for key."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return np.array_equal(a, b)
+
+
+def test_step_array_gives_what_step_gives_to_the_end_of_the_episode():
+    short = {**SMALL, "max_steps": 60}
+    by_dict, by_array = parallel_env(**short), parallel_env(**short)
+    obs, infos = by_dict.reset(seed=3)
+    by_array.reset(seed=3)
+    assert _same(obs, by_array.observations()) and _same(infos, by_array.infos())
+    rng = np.random.default_rng(0)
+    while by_dict.agents:
+        actions = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in by_dict.agents]))
+        obs, rewards, terminated, truncated, infos = by_dict.step(dict(zip(by_dict.agents, actions)))
+        by_array.step_array(actions)
+        assert _same(obs, by_array.observations()) and _same(infos, by_array.infos())
+        assert np.allclose([rewards[a] for a in sorted(rewards)], by_array.core.rewards)
+        assert by_array.agents == by_dict.agents
+    with pytest.raises(RuntimeError, match="finished episode"):
+        by_array.step_array(actions)
+
+
+@pytest.mark.parametrize("actions, message", [
+    (np.array([[0] * 9, [0, 0, 0, 0, 0, 0, 0, 0, 99]]), r"player_1: head 'special' is 99"),
+    (np.zeros(9, np.int64), r"player_0: action has shape \(\), expected \(9,\)"),
+    (np.zeros((2, 8), np.int64), r"player_0: action has shape \(8,\), expected \(9,\)"),
+    (None, r"expected a \(2, 9\) integer array, one row per agent"),
+])
+def test_step_array_refuses_bad_actions_naming_the_agent_and_steps_nothing(actions, message):
+    env = parallel_env(**SMALL)
+    env.reset(seed=1)
+    state = env.core.state.copy()
+    with pytest.raises(ValueError, match=message):
+        env.step_array(actions)
+    assert np.array_equal(env.core.state, state) and env.core.step_count == 0

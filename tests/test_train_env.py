@@ -133,6 +133,39 @@ def test_a_timeout_terminates_the_match_it_is_not_a_truncation(small):
     assert not data.get(("next", "truncated")).any()
 
 
+
+def test_each_seat_reads_its_agents_observation_reward_and_rounds_as_the_arena_gives_them(small):
+    """MatchEnv gathers the cores' arrays by seat; the arena's own dicts (observations(), infos()) agree."""
+    from envs.actions import random_legal_actions
+
+    env = MatchEnv(make_config(map_size=(200.0, 160.0), max_steps=40), 4, _mixture([{"kind": "mirror"}], small),
+                   seed=5)
+    td = env.reset()
+    rng = np.random.default_rng(0)
+    fired = 0
+    for _ in range(30):
+        masks = td.get(("player", "observation", "head_masks")).numpy().reshape(-1, sp.MASK_SIZE)
+        td.set(("player", "action"), torch.from_numpy(random_legal_actions(rng, masks).reshape(4, 2, -1)))
+        step, td = env.step_and_maybe_reset(td)
+        nxt = step.get("next")
+        for lane in range(4):
+            if nxt.get("done")[lane, 0]:
+                continue  # the lane's arena has started its next match
+            playing, arena = env.pool.playing[lane], env.pool.arenas[lane]
+            infos = arena.infos()
+            for seat, agent in enumerate(playing.agents):
+                observed = arena.observations()[agent]
+                for part in ("basic", "opponent", "env", "lidar", "head_masks"):
+                    np.testing.assert_array_equal(nxt.get(("player", "observation", part))[lane, seat].numpy(),
+                                                  observed[part])
+                np.testing.assert_array_equal(nxt.get(("player", "observation", "depth"))[lane, seat].numpy(),
+                                              observed["depth"].astype(np.float16))
+                reward = float(nxt.get(("player", "reward"))[lane, seat, 0])
+                assert reward == pytest.approx(float(infos[agent]["reward_terms"].sum()), abs=1e-5)
+                fired += infos[agent]["num_shots"]
+    assert fired > 0  # the rounds' totals were exercised
+
+
 # -- the opponent seam -------------------------------------------------------
 
 

@@ -46,7 +46,7 @@ from torchrl.envs import EnvBase
 from envs import ArenaConfig
 from envs import spaces as sp
 from envs.sim import REWARD_TERMS
-from league.match import MatchLanes, MatchSpec
+from league.match import SHOT_PART, MatchLanes, MatchSpec
 from league.matchmaking import LEARNER_NAME, MIRROR
 from league.train.opponents import Matchup, OpponentSource
 
@@ -150,14 +150,17 @@ class MatchEnv(EnvBase):
         step_totals = {name: np.zeros((n, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
         done = np.zeros(n, bool)
         for i, lane in enumerate(lanes):
-            reward, infos = pool.step(i, played[i])
+            pool.step(i, played[i])
             lane.steps += 1
-            for seat, agent in enumerate(pool.playing[i].agents):
-                info = infos[agent]
-                rewards[i, seat, 0] = reward[agent]
-                step_totals["episode_terms"][i, seat] = info["reward_terms"]
-                step_totals["episode_shots"][i, seat, 0] = info["num_shots"]
-                step_totals["episode_hits"][i, seat, 0] = info["hits"].sum()
+            # read from the arena's arrays, by seat (the infos by agent would be built for this alone)
+            core, order = pool.arenas[i].core, pool.order(i)
+            rewards[i, :, 0] = core.rewards[order]
+            step_totals["episode_terms"][i] = core.reward_terms[order]
+            fired = core.n_shots[order]
+            if fired.any():
+                step_totals["episode_shots"][i, :, 0] = fired
+                step_totals["episode_hits"][i, :, 0] = [(core.shots[agent, :count, SHOT_PART] >= 0).sum()
+                                                        for agent, count in zip(order, fired)]
             outcome = pool.outcome(i)
             if outcome is not None:
                 done[i] = True
@@ -172,10 +175,13 @@ class MatchEnv(EnvBase):
 
     def _output(self, done: np.ndarray, rewards: np.ndarray | None) -> TensorDict:
         n = len(self.lanes)
-        seen = [self.pool.observation(i, seat) for i in range(n) for seat in range(SEATS)]
-        parts = {p: np.stack([o[p] for o in seen]).reshape(n, SEATS, *_SHAPES[p]) for p in _PARTS}
-        parts["depth"] = parts["depth"].astype(np.float16)
-        masks = np.stack([o["head_masks"] for o in seen]).reshape(n, SEATS, sp.MASK_SIZE)
+        # every lane's observations straight from its core's arrays (rows by agent, named as the parts),
+        # gathered by seat
+        cores = [arena.core for arena in self.pool.arenas]
+        by_seat = (np.arange(n)[:, None], np.stack([self.pool.order(i) for i in range(n)]))
+        parts = {p: torch.from_numpy(np.stack([getattr(core, p) for core in cores])[by_seat]) for p in _PARTS}
+        parts["depth"] = parts["depth"].to(torch.float16)  # (torch's cast: 15 times numpy's)
+        masks = np.stack([core.masks for core in cores])[by_seat]
         learner = np.ones((n, SEATS, 1), bool)
         facts = np.empty((len(MATCH_FACTS), n, 1), np.int64)
         for i, lane in enumerate(self.lanes):
@@ -183,7 +189,7 @@ class MatchEnv(EnvBase):
             learner[i, OPPONENT] = m.kind == MIRROR
             facts[:, i, 0] = (m.kind, m.opponent_id, playing.region, playing.spec.side_a, playing.spec.seed,
                               lane.steps, lane.outcome)
-        seat = {("observation", p): torch.from_numpy(a) for p, a in parts.items()}
+        seat = {("observation", p): a for p, a in parts.items()}
         seat[("observation", "head_masks")] = torch.from_numpy(masks)
         seat["learner"] = torch.from_numpy(learner)
         seat |= {name: torch.from_numpy(a.copy()) for name, a in self.totals.items()}
