@@ -223,11 +223,11 @@ class _InPlay:
     hits: list = field(default_factory=lambda: [0, 0])
     recorder: object = None  # league.replay.ReplayRecorder, when replays are kept
     outcome: MatchOutcome | None = None  # once over
+    order: np.ndarray = field(init=False)  # the agents' indices, player A's first: their rows in the core's arrays
     _observations: dict | None = None  # built from the arena's arrays when first asked for, once a step
     _infos: dict | None = None
 
     def __post_init__(self):
-        # the agents' indices in the arena, player A's first: the rows of the core's arrays, by player
         self.order = np.array([AGENTS.index(agent) for agent in self.agents])
 
     @property
@@ -245,6 +245,7 @@ class _InPlay:
         return self._infos
 
     def stepped(self) -> None:
+        """The arena has stepped: what was built from its arrays is stale."""
         self._observations = self._infos = None
 
 
@@ -317,28 +318,30 @@ class MatchLanes:
             out[lane, k] = action
         return out
 
-    def step(self, lane: int, actions: np.ndarray) -> None:
-        """One decision of the lane's match, ``actions[A]`` and ``actions[B]``. The arena steps on arrays
+    def step(self, lane: int, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One decision of the lane's match, ``actions[A]`` and ``actions[B]``; returns the rounds each player
+        fired and the rounds that hit, ``(2,)`` each, A's first. The arena steps on arrays
         (``ArenaParallelEnv.step_array``): the observations and infos by agent are built only when asked
         for (``observation``, ``infos``), and a runner reads what it needs from the core's arrays
-        (``core``, ``order``). When the match ends, the lane's ``outcome`` is set."""
+        (``arenas[lane].core``, rows ``order(lane)``). When the match ends, the lane's ``outcome`` is set."""
         playing = self.playing[lane]
         arena = self.arenas[lane]
-        by_agent = np.empty_like(arena._actions)
+        by_agent = np.empty((len(AGENTS), sp.NUM_HEADS), np.int64)
         by_agent[playing.order] = actions
         arena.step_array(by_agent)
         playing.stepped()
         if playing.recorder is not None:
-            playing.recorder.record(by_agent, tuple(playing.players[k] for k in np.argsort(playing.order)))
+            players = playing.players if playing.spec.side_a == 0 else playing.players[::-1]
+            playing.recorder.record(by_agent, players)
         core = arena.core
-        for k in (A, B):
-            agent = playing.order[k]
-            fired = int(core.n_shots[agent])
-            if fired:
-                playing.shots[k] += fired
-                playing.hits[k] += int((core.shots[agent, :fired, SHOT_PART] >= 0).sum())
+        fired, hits = core.n_shots[playing.order], np.zeros(2, np.int64)
+        for k in np.flatnonzero(fired):
+            hits[k] = (core.shots[playing.order[k], :fired[k], SHOT_PART] >= 0).sum()
+            playing.shots[k] += int(fired[k])
+            playing.hits[k] += int(hits[k])
         if not arena.agents:
             self._finish(lane)
+        return fired, hits
 
     def infos(self, lane: int) -> dict:
         """The infos by agent of the lane's last reset or step (``ArenaParallelEnv.infos``)."""

@@ -46,7 +46,7 @@ from torchrl.envs import EnvBase
 from envs import ArenaConfig
 from envs import spaces as sp
 from envs.sim import REWARD_TERMS
-from league.match import SHOT_PART, MatchLanes, MatchSpec
+from league.match import MatchLanes, MatchSpec
 from league.matchmaking import LEARNER_NAME, MIRROR
 from league.train.opponents import Matchup, OpponentSource
 
@@ -150,17 +150,14 @@ class MatchEnv(EnvBase):
         step_totals = {name: np.zeros((n, SEATS, width), np.float32) for name, width in SEAT_TOTALS.items()}
         done = np.zeros(n, bool)
         for i, lane in enumerate(lanes):
-            pool.step(i, played[i])
+            fired, hits = pool.step(i, played[i])
             lane.steps += 1
-            # read from the arena's arrays, by seat (the infos by agent would be built for this alone)
+            # the rest from the arena's arrays, by seat (the infos by agent would be built for this alone)
             core, order = pool.arenas[i].core, pool.order(i)
             rewards[i, :, 0] = core.rewards[order]
             step_totals["episode_terms"][i] = core.reward_terms[order]
-            fired = core.n_shots[order]
-            if fired.any():
-                step_totals["episode_shots"][i, :, 0] = fired
-                step_totals["episode_hits"][i, :, 0] = [(core.shots[agent, :count, SHOT_PART] >= 0).sum()
-                                                        for agent, count in zip(order, fired)]
+            step_totals["episode_shots"][i, :, 0] = fired
+            step_totals["episode_hits"][i, :, 0] = hits
             outcome = pool.outcome(i)
             if outcome is not None:
                 done[i] = True
@@ -180,7 +177,7 @@ class MatchEnv(EnvBase):
         cores = [arena.core for arena in self.pool.arenas]
         by_seat = (np.arange(n)[:, None], np.stack([self.pool.order(i) for i in range(n)]))
         parts = {p: torch.from_numpy(np.stack([getattr(core, p) for core in cores])[by_seat]) for p in _PARTS}
-        parts["depth"] = parts["depth"].to(torch.float16)  # (torch's cast: 15 times numpy's)
+        parts["depth"] = parts["depth"].to(torch.float16)  # (torch's cast: about 15 times numpy's)
         masks = np.stack([core.masks for core in cores])[by_seat]
         learner = np.ones((n, SEATS, 1), bool)
         facts = np.empty((len(MATCH_FACTS), n, 1), np.int64)
