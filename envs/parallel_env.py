@@ -195,8 +195,9 @@ class ArenaParallelEnv(ParallelEnv):
         no dicts built. ``observations()`` and ``infos()`` give what ``step`` would have returned."""
         if not self.agents:
             raise RuntimeError("step_array() called on a finished episode; call reset() first")
+        # the fast path takes the caller's array as it is: int64, C order (the kernels' one compiled layout)
         if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.shape == self._actions.shape
-                and (actions.view(np.uint64) < self._sizes).all()):
+                and actions.flags.c_contiguous and (actions.view(np.uint64) < self._sizes).all()):
             try:
                 by_agent = {agent: actions[i] for i, agent in enumerate(self.possible_agents)}
             except (TypeError, IndexError, KeyError):

@@ -164,7 +164,7 @@ def test_step_array_gives_what_step_gives_to_the_end_of_the_episode():
     while by_dict.agents:
         actions = random_legal_actions(rng, np.stack([obs[a]["head_masks"] for a in by_dict.agents]))
         obs, rewards, terminated, truncated, infos = by_dict.step(dict(zip(by_dict.agents, actions)))
-        by_array.step_array(actions)
+        by_array.step_array(actions if by_dict.core.step_count % 2 else actions.T.copy().T)  # C order or not
         assert _same(obs, by_array.observations()) and _same(infos, by_array.infos())
         assert np.allclose([rewards[a] for a in sorted(rewards)], by_array.core.rewards)
         assert by_array.agents == by_dict.agents
