@@ -80,6 +80,7 @@ HUMAN_LIKE_TERMS = (R_BLIND, R_JITTER, R_POSTURE_SPAM, R_EXPOSED)
 # -- shot event record: SHOT_FIELDS per shot --------------------------------
 SHOT_FIELDS = ("origin_x", "origin_y", "origin_z", "impact_x", "impact_y", "impact_z", "part", "damage")
 NUM_SHOT_FIELDS = len(SHOT_FIELDS)
+SHOT_PART = SHOT_FIELDS.index("part")  # the column naming the part a round hit (-1: none)
 
 # -- numeric parameters handed to the kernels --------------------------------
 (P_DT, P_SUBSTEPS, P_MAX_HEALTH, P_DMG_HEAD, P_DMG_TORSO, P_DMG_LEGS, P_WALK, P_RUN, P_SPRINT,

@@ -14,7 +14,7 @@ from envs import spaces as sp
 from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
 from envs.settled import generate_settled_map
 from envs.config import ArenaConfig, make_config
-from envs.layout import SHOT_FIELDS
+from envs.layout import SHOT_PART
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
@@ -178,7 +178,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._validate(actions)
         core = self.core
         names = self.agents
-        self._advance()
+        self._advance(self._actions)
         rewards = core.rewards
         done, trunc = core.terminated, core.truncated
         return (
@@ -207,11 +207,10 @@ class ArenaParallelEnv(ParallelEnv):
             actions = self._actions
         self._advance(actions)
 
-    def _advance(self, actions: np.ndarray | None = None) -> None:
-        """Step the core with checked actions (the staged ones by default); an episode that ends leaves
-        ``agents`` empty."""
+    def _advance(self, actions: np.ndarray) -> None:
+        """Step the core with checked actions; an episode that ends leaves ``agents`` empty."""
         core = self.core
-        core.step(self._actions if actions is None else actions)
+        core.step(actions)
         self._last_agents = self.agents
         if core.terminated or core.truncated:
             self.agents = []
@@ -328,7 +327,7 @@ def _hits_by_part(shots: np.ndarray) -> np.ndarray:
     """Rounds that hit each body part (PART_NAMES order) this step."""
     if not len(shots):  # most steps: no round fired
         return np.zeros(len(PART_NAMES), np.int64)
-    parts = shots[:, SHOT_FIELDS.index("part")]
+    parts = shots[:, SHOT_PART]
     return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
 

@@ -48,13 +48,12 @@ import numpy as np
 
 from envs import AGENTS, ArenaConfig, make_config
 from envs import spaces as sp
-from envs.layout import SHOT_FIELDS
+from envs.layout import SHOT_PART
 from envs.parallel_env import ArenaParallelEnv, build_map
 from league.players import Player, PlayerFactory, act_all
 
 A, B = 0, 1  # player A (the learner, the player measured) and player B (its opponent)
 WIN, DRAW, LOSS = 1, 0, -1  # a match's outcome, from player A's side
-SHOT_PART = SHOT_FIELDS.index("part")  # the column of a round's record that names the part it hit (-1: none)
 
 
 @dataclass(frozen=True)
@@ -323,7 +322,7 @@ class MatchLanes:
         fired and the rounds that hit, ``(2,)`` each, A's first. The arena steps on arrays
         (``ArenaParallelEnv.step_array``): the observations and infos by agent are built only when asked
         for (``observation``, ``infos``), and a runner reads what it needs from the core's arrays
-        (``arenas[lane].core``, rows ``order(lane)``). When the match ends, the lane's ``outcome`` is set."""
+        (``arenas[lane].core``, rows ``playing[lane].order``). When the match ends, the lane's ``outcome`` is set."""
         playing = self.playing[lane]
         arena = self.arenas[lane]
         by_agent = np.empty((len(AGENTS), sp.NUM_HEADS), np.int64)
@@ -346,10 +345,6 @@ class MatchLanes:
     def infos(self, lane: int) -> dict:
         """The infos by agent of the lane's last reset or step (``ArenaParallelEnv.infos``)."""
         return self.playing[lane].infos
-
-    def order(self, lane: int) -> np.ndarray:
-        """The arena's agent indices of the lane's players, A's first: their rows in the core's arrays."""
-        return self.playing[lane].order
 
     def _finish(self, lane: int) -> None:
         playing = self.playing[lane]
@@ -416,7 +411,7 @@ def play_matches(make_a: PlayerFactory, make_b: PlayerFactory, seeds: Iterable[i
             return False
         pool.start(lane, spec, players[lane], names, index)
         if on_start is not None:
-            on_start(pool, lane, pool.playing[lane].infos)
+            on_start(pool, lane, pool.infos(lane))
         return True
 
     active = [lane for lane in range(len(pool)) if start(lane)]

@@ -156,7 +156,7 @@ class MatchEnv(EnvBase):
             fired, hits = pool.step(i, played[i])
             lane.steps += 1
             # the rest from the arena's arrays, by seat (the infos by agent would be built for this alone)
-            core, order = pool.arenas[i].core, pool.order(i)
+            core, order = pool.arenas[i].core, pool.playing[i].order
             rewards[i, :, 0] = core.rewards[order]
             step_totals["episode_terms"][i] = core.reward_terms[order]
             step_totals["episode_shots"][i, :, 0] = fired
@@ -178,7 +178,7 @@ class MatchEnv(EnvBase):
         # every lane's observations straight from its core's arrays (rows by agent, named as the parts),
         # gathered by seat
         cores = [arena.core for arena in self.pool.arenas]
-        by_seat = (np.arange(n)[:, None], np.stack([self.pool.order(i) for i in range(n)]))
+        by_seat = (np.arange(n)[:, None], np.stack([self.pool.playing[i].order for i in range(n)]))
         parts = {p: torch.from_numpy(np.stack([getattr(core, p) for core in cores])[by_seat]) for p in _PARTS}
         parts["depth"] = parts["depth"].to(torch.float16)  # (torch's cast: about 15 times numpy's)
         masks = np.stack([core.masks for core in cores])[by_seat]
