@@ -143,13 +143,16 @@ def test_each_seat_reads_its_agents_observation_reward_and_rounds_as_the_arena_g
     td = env.reset()
     rng = np.random.default_rng(0)
     fired = 0
+    rounds = np.zeros((4, 2, 2))  # per lane and seat: fired, hit, summed from the arena's infos
+    restarted = set()  # lanes whose first match ended: their totals start over
     for _ in range(30):
         masks = td.get(("player", "observation", "head_masks")).numpy().reshape(-1, sp.MASK_SIZE)
         td.set(("player", "action"), torch.from_numpy(random_legal_actions(rng, masks).reshape(4, 2, -1)))
         step, td = env.step_and_maybe_reset(td)
         nxt = step.get("next")
         for lane in range(4):
-            if nxt.get("done")[lane, 0]:
+            if nxt.get("done")[lane, 0] or lane in restarted:
+                restarted.add(lane)
                 continue  # the lane's arena has started its next match
             playing, arena = env.pool.playing[lane], env.pool.arenas[lane]
             infos = arena.infos()
@@ -163,6 +166,9 @@ def test_each_seat_reads_its_agents_observation_reward_and_rounds_as_the_arena_g
                 reward = float(nxt.get(("player", "reward"))[lane, seat, 0])
                 assert reward == pytest.approx(float(infos[agent]["reward_terms"].sum()), abs=1e-5)
                 fired += infos[agent]["num_shots"]
+                rounds[lane, seat] += infos[agent]["num_shots"], infos[agent]["hits"].sum()
+                assert float(nxt.get(("player", "episode_shots"))[lane, seat, 0]) == rounds[lane, seat, 0]
+                assert float(nxt.get(("player", "episode_hits"))[lane, seat, 0]) == rounds[lane, seat, 1]
     assert fired > 0  # the rounds' totals were exercised
 
 
