@@ -96,6 +96,8 @@ def test_a_value_of_the_wrong_type_is_an_error_naming_the_key():
     ("algo.mode=impala", "algo.mode"),
     ("algo.vtrace_c_clip=0", "algo.vtrace_c_clip=0"),
     ("algo.vtrace_rho_clip=0", "algo.vtrace_rho_clip=0"),
+    ("algo.vtrace_lambda=0", "algo.vtrace_lambda=0"),
+    ("algo.vtrace_lambda=1.5", "algo.vtrace_lambda=1.5"),
     ("algo.lr_final=-1", "algo.lr_final=-1"),
     ("algo.lr=0", "algo.lr=0"),
     (("collector.backend=ray", "collector.ray_cpus_per_worker=0"), "collector.ray_cpus_per_worker=0"),
@@ -138,7 +140,7 @@ DELIBERATE_DIFFERENCES = {
 # Keys that another option sets to the value it already has from what it is laid on (its base option, or
 # the schema), as "group/option.yaml: key": spelt out for their comments, not to change anything.
 DOCUMENTED_REPEATS = {
-    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip"},
+    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip", "vtrace_lambda"},
     "model/small.yaml": {"action_rules"},  # every model file names every key (tests/test_models.py)
     "collector/ray.yaml": {"ray_address", "ray_num_cpus", "ray_cpus_per_worker"},
     "league/bt_curriculum.yaml": {"curriculum_threshold", "curriculum_demote_below", "eval_every",

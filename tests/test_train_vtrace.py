@@ -75,6 +75,31 @@ def test_vtrace_with_the_acting_policy_gives_the_on_policy_returns(collected):
     torch.testing.assert_close(advantage, gae_advantage, rtol=1e-4, atol=1e-4)
 
 
+def test_vtrace_with_a_lambda_gives_the_td_lambda_returns_of_gae_on_policy(collected):
+    """With vtrace_lambda = gae_lambda = 0.9 and the acting policy, V-trace's value targets are GAE's (the
+    TD(lambda) returns); with lambda 1 they differ from them (the lambda = 1 returns, above)."""
+    policy, data = collected
+    algo = AlgoConfig(gamma=0.99, gae_lambda=0.9, vtrace_lambda=0.9, mode="async")
+    _, target, _ = vtrace_targets(data, policy, algo)
+    _, gae_target, _ = gae_targets(data, policy, algo)
+    torch.testing.assert_close(target, gae_target, rtol=1e-4, atol=1e-4)
+    _, plain_target, _ = vtrace_targets(data, policy, AlgoConfig(gamma=0.99, gae_lambda=0.9, mode="async"))
+    assert (plain_target - gae_target).abs().max() > 1e-2
+
+
+def test_vtrace_lambda_scales_the_trace_of_clipped_weights_by_hand():
+    """lambda multiplies each clipped trace weight: c_t = lambda min(c bar, pi/mu), rho untouched."""
+    algo = AlgoConfig(gamma=GAMMA, vtrace_rho_clip=1.0, vtrace_c_clip=0.5, vtrace_lambda=0.5)
+    log_pi, log_mu = torch.log(_column(0.4, 0.3)), torch.log(_column(0.2, 0.3))  # pi/mu 2 and 1
+    value, next_value, reward = _column(1.0, 2.0), _column(2.0, 3.0), _column(1.0, 0.5)
+    done = _column(0, 0).bool()
+    advantage, target = vtrace(algo, log_pi, log_mu, value, next_value, reward, done, done)
+    vs1 = 2.0 + (0.5 + GAMMA * 3.0 - 2.0)
+    vs0 = 1.0 + (1.0 + GAMMA * 2.0 - 1.0) + GAMMA * (0.5 * 0.5) * (vs1 - 2.0)  # c_0 = 0.5 * min(0.5, 2)
+    torch.testing.assert_close(target, _column(vs0, vs1))
+    torch.testing.assert_close(advantage, _column(1.0 + GAMMA * vs1 - 1.0, 0.5 + GAMMA * 3.0 - 2.0))
+
+
 def test_vtrace_weights_each_td_error_by_the_clipped_ratio_of_target_to_behaviour(collected):
     """Behaviour log-probs raised by log 4: pi/mu = 1/4 at every step. Where nothing is traced
     beyond a step (a match's last step, the batch's last), the advantage is rho_t times the

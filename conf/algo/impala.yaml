@@ -11,3 +11,4 @@ mode: async
 epochs: 1
 vtrace_rho_clip: 1.0     # rho bar: clip of the importance weight in the TD target
 vtrace_c_clip: 1.0       # c bar: clip in the trace
+vtrace_lambda: 1.0       # lambda of the trace, c_t = lambda min(c bar, pi/mu); 1: IMPALA's V-trace

@@ -70,6 +70,9 @@ class AlgoConfig:
     mode: str = "sync"
     vtrace_rho_clip: float = 1.0  # V-trace's clip of the importance weight in the TD target (rho bar)
     vtrace_c_clip: float = 1.0  # ... and in the trace (c bar)
+    # V-trace's lambda: each trace weight is lambda * min(c bar, pi/mu), so that on policy the value targets
+    # are the TD(lambda) returns GAE gives with gae_lambda = lambda; 1: IMPALA's, the lambda = 1 returns
+    vtrace_lambda: float = 1.0
 
 
 @dataclass
@@ -319,6 +322,7 @@ def check(config: TrainConfig) -> None:
     _need(a.mode in ("sync", "async"), "algo.mode", a.mode, "sync or async")
     for key in ("vtrace_rho_clip", "vtrace_c_clip"):
         _need(getattr(a, key) > 0, f"algo.{key}", getattr(a, key), "> 0")
+    _need(0 < a.vtrace_lambda <= 1, "algo.vtrace_lambda", a.vtrace_lambda, "in (0, 1]")
     _need(a.mode == "sync" or c.workers >= 1, "collector.workers", c.workers,
           ">= 1 with algo.mode=async (collection runs ahead in worker processes)")
     _need(c.workers >= 0, "collector.workers", c.workers, ">= 0 (0: collect in the learner process)")

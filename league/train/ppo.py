@@ -120,13 +120,19 @@ def vtrace(algo: AlgoConfig, log_pi: torch.Tensor, log_mu: torch.Tensor, value: 
            next_value: torch.Tensor, reward: torch.Tensor, done: torch.Tensor, terminated: torch.Tensor):
     """V-trace's policy-gradient advantage and value target, every input ``[lanes, T, seats, 1]``.
 
-    With ``rho_t = min(rho_clip, pi/mu)``, ``c_t = min(c_clip, pi/mu)`` and
+    With ``rho_t = min(rho_clip, pi/mu)``, ``c_t = lambda min(c_clip, pi/mu)`` and
     ``delta_t = rho_t (r_t + gamma V(s_t+1) - V(s_t))``: ``vs_t = V(s_t) + delta_t
     + gamma c_t (vs_t+1 - V(s_t+1))`` and the advantage ``rho_t (r_t + gamma vs_t+1 - V(s_t))``;
-    nothing flows back across a ``done``.
+    nothing flows back across a ``done``. ``lambda`` is ``algo.vtrace_lambda`` (the IMPALA paper's
+    remark on trading variance for bias; 1 is its plain V-trace).
     """
+    c_thresh = algo.vtrace_c_clip
+    if algo.vtrace_lambda < 1.0:
+        # TorchRL's estimator takes min(pi/mu, c_thresh) per step; lambda * min(c_clip, pi/mu) never exceeds
+        # pi/mu, so handing it that as the threshold gives exactly the lambda-weighted trace
+        c_thresh = algo.vtrace_lambda * (log_pi - log_mu).exp().clamp_max(algo.vtrace_c_clip)
     return vtrace_advantage_estimate(algo.gamma, log_pi, log_mu, value, next_value, reward, done, terminated,
-                                     rho_thresh=algo.vtrace_rho_clip, c_thresh=algo.vtrace_c_clip, time_dim=1)
+                                     rho_thresh=algo.vtrace_rho_clip, c_thresh=c_thresh, time_dim=1)
 
 
 class ReturnNormalizer:
