@@ -140,7 +140,7 @@ DELIBERATE_DIFFERENCES = {
 # Keys that another option sets to the value it already has from what it is laid on (its base option, or
 # the schema), as "group/option.yaml: key": spelt out for their comments, not to change anything.
 DOCUMENTED_REPEATS = {
-    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip", "vtrace_lambda"},
+    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip"},
     "model/small.yaml": {"action_rules"},  # every model file names every key (tests/test_models.py)
     "collector/ray.yaml": {"ray_address", "ray_num_cpus", "ray_cpus_per_worker"},
     "league/bt_curriculum.yaml": {"curriculum_threshold", "curriculum_demote_below", "eval_every",
