@@ -14,12 +14,12 @@ Prints three figures, in agent-steps/s (a frame is one step of one match, two ag
   TorchRL path;
 * end to end: ``league.train.loop.train`` with the default config (mirror self-play on the
   paper's map, the default network) for ``--updates`` updates, wall time of the loop, in each
-  mode of ``MODES``: synchronous PPO over 2 worker processes (the default), asynchronous
-  (``algo=impala``: one worker collecting while the learner learns, V-trace), the same with two
-  collecting workers at a lower priority than the learner (``async2``: ``collector.workers=2
-  collector.worker_nice=10``) and the Ray
-  backend (``collector=ray``: the synchronous setup with its 2 workers as actors of a local
-  2-CPU Ray instance). The first update of each run (starting the workers) is not timed.
+  mode of ``MODES``: asynchronous PPO with two workers collecting at a lower priority than the
+  learner while it learns (``async2``, the default config: V-trace corrects the lag), the same
+  with one worker (``async``), synchronous PPO over 2 worker processes (``sync``: ``algo=ppo
+  collector=sync``) and the Ray backend (``collector=ray``: the default setup with its 2 workers as
+  actors of a local 2-CPU Ray instance). The first update of each run (starting the workers) is
+  not timed.
 """
 
 from __future__ import annotations
@@ -124,11 +124,12 @@ def train_rate(updates: int, overrides: list[str]) -> dict[str, float]:
 
 # mode -> config overrides of its end-to-end run.
 MODES = {
-    "sync": [],
-    # conf/collector/async.yaml: one worker of 32 lanes, the same 4,096-frame batches as sync's 2 x 16
-    "async": ["algo=impala", "collector=async"],
-    # two such workers, niced: the learner runs first and they take every cycle it leaves
-    "async2": ["algo=impala", "collector=async", "collector.workers=2", "collector.worker_nice=10"],
+    # the default: two workers of 32 lanes, niced, so the learner runs first and they take every cycle it leaves
+    "async2": [],
+    # conf/collector/async.yaml: one such worker, not niced, as quickstart collects: the same 4,096-frame batches
+    "async": ["collector=async"],
+    # synchronous PPO: 2 workers x 16 lanes, then learning, in turn
+    "sync": ["algo=ppo", "collector=sync"],
     "ray": ["collector=ray", "collector.ray_num_cpus=2"],
 }
 
@@ -174,7 +175,7 @@ def main() -> None:
         print(f"  waiting for collection {result['collect']:,.0f}, learning {result['learn']:,.0f} agent-steps/s "
               f"(medians of each phase's own rate)")
     if "sync" in rates:
-        for mode in ("async", "async2", "ray"):
+        for mode in ("async2", "async", "ray"):
             if mode in rates:
                 print(f"{mode} / sync: {rates[mode] / rates['sync']:.2f}")
 

@@ -12,8 +12,8 @@ defaults:
   - train_schema
   - env: default         # envs.config.ArenaConfig
   - model: default       # models.config.ModelConfig
-  - algo: ppo            # league.train.config.AlgoConfig
-  - collector: default   # league.train.config.CollectorConfig
+  - algo: impala         # league.train.config.AlgoConfig (async PPO with V-trace; ppo: synchronous)
+  - collector: default   # league.train.config.CollectorConfig (2 niced workers x 32 lanes; sync: 2 x 16)
   - league: mirror       # league.train.config.LeagueConfig
   - logger: default      # league.train.config.LoggerConfig
   - _self_

@@ -17,7 +17,7 @@ from league.train.checkpoints import list_checkpoints, read_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 # 768 frames in 3 updates of 256, collected in the learner process: no worker to start
-SMOKE = ("+experiment=smoke", "model=small", "collector.workers=0", "collector.total_frames=768")
+SMOKE = ("+experiment=smoke", "model=small", "algo=ppo", "collector.workers=0", "collector.total_frames=768")
 
 
 def _run(module: str, *args: str, timeout: float = 240) -> tuple[int, str]:
@@ -101,7 +101,7 @@ def test_a_finished_run_ends_with_its_directory_and_the_next_commands(trained_ru
                  f"python -m league.watch policy:{run_dir} --opponent bt_easy --out {run_dir}/match.mp4",
                  f"python -m league.export {run_dir} --out policy.onnx",
                  f"python -m league.run resume={run_dir} collector.total_frames=1536",
-                 f"python -m league.run +experiment=smoke model=small collector.workers=0 collector.total_frames=768 "
+                 f"python -m league.run +experiment=smoke model=small algo=ppo collector.workers=0 collector.total_frames=768 "
                  f"init_from={run_dir}"):
         assert line in closing, closing
     assert "league.report" not in closing  # not a league run: no league.db

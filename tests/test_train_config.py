@@ -131,7 +131,7 @@ def test_asking_for_a_gpu_where_there_is_none_is_a_config_error():
 #
 # Each group's default option (conf/config.yaml's defaults list) is a commented copy of its schema's
 # defaults, and so is the league source's base option that bt_curriculum and curriculum build on.
-SCHEMA_COPIES = ("env/default", "model/default", "algo/ppo", "collector/default", "league/mirror", "logger/default",
+SCHEMA_COPIES = ("env/default", "model/default", "algo/impala", "collector/default", "league/mirror", "logger/default",
                  "league/league")
 # Where one of them differs from the schema's default on purpose, "group/option.yaml: key": why.
 DELIBERATE_DIFFERENCES = {
@@ -140,7 +140,6 @@ DELIBERATE_DIFFERENCES = {
 # Keys that another option sets to the value it already has from what it is laid on (its base option, or
 # the schema), as "group/option.yaml: key": spelt out for their comments, not to change anything.
 DOCUMENTED_REPEATS = {
-    "algo/impala.yaml": {"vtrace_rho_clip", "vtrace_c_clip"},
     "model/small.yaml": {"action_rules"},  # every model file names every key (tests/test_models.py)
     "collector/ray.yaml": {"ray_address", "ray_num_cpus", "ray_cpus_per_worker"},
     "league/bt_curriculum.yaml": {"curriculum_threshold", "curriculum_demote_below", "eval_every",

@@ -38,7 +38,7 @@ def _config(*overrides: str):
     OmegaConf.register_new_resolver("resume_or", lambda resume, fresh: resume if resume else fresh, replace=True)
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[
-            "env=small", "model=small", "league=random", "algo=fast", "collector.lanes=16",
+            "env=small", "model=small", "league=random", "algo=fast", "collector=sync",
             "collector.steps_per_batch=64", "threads=1", "logger.tensorboard=false", "logger.progress_bar=false",
             *overrides])
     return to_train_config(cfg)

@@ -23,7 +23,7 @@ from models.config import load_model_config
 from models.policy import build_policy
 
 torch.set_num_threads(1)
-ALGO = AlgoConfig(sequence_length=8, minibatch_size=64, epochs=2)
+ALGO = AlgoConfig(sequence_length=8, minibatch_size=64, epochs=2, mode="sync")
 
 
 def _config(opponents) -> TrainConfig:

@@ -24,7 +24,7 @@ def _column(*values: float) -> torch.Tensor:
 
 
 def test_vtrace_matches_a_hand_computed_batch_with_clipped_weights_and_an_episode_end():
-    algo = AlgoConfig(gamma=GAMMA, vtrace_rho_clip=1.0, vtrace_c_clip=0.5)
+    algo = AlgoConfig(gamma=GAMMA, vtrace_rho_clip=1.0, vtrace_c_clip=0.5, vtrace_lambda=1.0)
     # pi/mu per step: 2 (clipped to rho 1, c 0.5), 0.5, 1 (c 0.5); the episode ends after step 1.
     log_pi = torch.log(_column(0.4, 0.1, 0.3))
     log_mu = torch.log(_column(0.2, 0.2, 0.3))
@@ -53,7 +53,7 @@ def test_vtrace_matches_a_hand_computed_batch_with_clipped_weights_and_an_episod
 def collected():
     """A policy and a batch [4 lanes, 30 steps] it acted, mirror and random matches."""
     config = TrainConfig(env=make_config(map_size=(200.0, 160.0), max_steps=20), model=load_model_config("small"),
-                         algo=AlgoConfig(), collector=CollectorConfig(workers=0, lanes=4, steps_per_batch=30),
+                         algo=AlgoConfig(mode="sync"), collector=CollectorConfig(workers=0, lanes=4, steps_per_batch=30),
                          league=LeagueConfig(opponents=[OpponentEntry(kind="mirror"), OpponentEntry(kind="random")]))
     torch.manual_seed(0)
     policy = build_policy(config.model)
@@ -67,7 +67,7 @@ def test_vtrace_with_the_acting_policy_gives_the_on_policy_returns(collected):
     """On policy every weight is 1: V-trace's targets are the lambda = 1 returns, and its values
     (one recurrent pass of the learner over the batch) are those the acting policy wrote step by step."""
     policy, data = collected
-    algo = AlgoConfig(gamma=0.99, gae_lambda=1.0, mode="async")
+    algo = AlgoConfig(gamma=0.99, gae_lambda=1.0, vtrace_lambda=1.0, mode="async")
     advantage, target, value = vtrace_targets(data, policy, algo)
     gae_advantage, gae_target, collected_value = gae_targets(data, policy, algo)
     torch.testing.assert_close(value, collected_value, rtol=1e-4, atol=1e-4)
@@ -83,7 +83,7 @@ def test_vtrace_with_a_lambda_gives_the_td_lambda_returns_of_gae_on_policy(colle
     _, target, _ = vtrace_targets(data, policy, algo)
     _, gae_target, _ = gae_targets(data, policy, algo)
     torch.testing.assert_close(target, gae_target, rtol=1e-4, atol=1e-4)
-    _, plain_target, _ = vtrace_targets(data, policy, AlgoConfig(gamma=0.99, gae_lambda=0.9, mode="async"))
+    _, plain_target, _ = vtrace_targets(data, policy, AlgoConfig(gamma=0.99, gae_lambda=0.9, vtrace_lambda=1.0, mode="async"))
     assert (plain_target - gae_target).abs().max() > 1e-2
 
 
@@ -105,7 +105,7 @@ def test_vtrace_weights_each_td_error_by_the_clipped_ratio_of_target_to_behaviou
     beyond a step (a match's last step, the batch's last), the advantage is rho_t times the
     TD error, so exactly a quarter of the on-policy one; the value targets move too."""
     policy, data = collected
-    algo = AlgoConfig(gamma=0.99, gae_lambda=1.0, mode="async")
+    algo = AlgoConfig(gamma=0.99, gae_lambda=1.0, vtrace_lambda=1.0, mode="async")
     stale = data.clone()
     key = policy.keys.agent(policy.keys.log_prob)
     stale.set(key, stale.get(key) + torch.log(torch.tensor(4.0)))

@@ -10,6 +10,7 @@ defaults:
   - override /env: quickstart
   - override /league: curriculum_bt_easy
   - override /algo: fast
+  - override /collector: sync   # synchronous PPO (algo=fast is laid on algo=ppo), as the arms were measured
   - override /scale: hour
 experiment: nsrl_vs_rl
 league:

@@ -4,7 +4,7 @@
 # target close by and pinged first, then farther, then a slowed bt_easy, bt_easy, bt_medium, bt_hard.
 # Collected asynchronously (one worker of 32 lanes plays while the learner learns, V-trace corrects
 # for the lag): on 2 cores it learns faster in wall-clock than sync (README, "Sync or async?"); add
-# algo.mode=sync collector=default for the synchronous setup. Watch curriculum/stage and
+# algo.mode=sync collector=sync for the synchronous setup. Watch curriculum/stage and
 # curriculum/eval_win_rate in tensorboard.
 defaults:
   - override /env: quickstart
@@ -15,3 +15,4 @@ defaults:
 experiment: quickstart
 algo:
   mode: async
+  vtrace_lambda: 1.0  # plain V-trace, as this setup was measured (README); the default is 0.95

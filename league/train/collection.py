@@ -1,6 +1,7 @@
 """Collection: the batched match env with TorchRL's transforms, the acting
 policy, and the TorchRL collector that runs them (in the learner process or
-in worker processes, synchronously for PPO).
+in worker processes, asynchronously by default, synchronously for
+``algo.mode=sync``).
 
 The acting policy is the actor followed by the value head on the same LSTM
 features, so every collected step carries its value estimate: GAE then

@@ -35,7 +35,8 @@ class ConfigError(ValueError):
 
 @dataclass
 class AlgoConfig:
-    """Recurrent PPO with clipping and GAE (``conf/algo/*.yaml``)."""
+    """Recurrent PPO with clipping (``conf/algo/*.yaml``): asynchronous with V-trace by default, or synchronous
+    with GAE (``mode``; ``conf/algo/ppo.yaml``)."""
 
     gamma: float = 0.995  # discount per decision (10 Hz: a horizon of about 20 s)
     gae_lambda: float = 0.95  # GAE's bias/variance trade-off
@@ -50,7 +51,9 @@ class AlgoConfig:
     entropy_normalized: bool = True
     critic_coeff: float = 0.5  # weight of the value loss
     loss_critic_type: str = "smooth_l1"  # value loss: l1, l2 or smooth_l1
-    epochs: int = 2  # passes over each batch
+    # passes over each batch; one in async mode: with collection running alongside, the learner is the
+    # bottleneck, and a second pass over older data buys less than a fresh batch (conf/algo/ppo.yaml: 2)
+    epochs: int = 1
     minibatch_size: int = 2048  # learner steps per minibatch, in whole sequences
     sequence_length: int = 32  # steps per training sequence; the LSTM restarts from the stored state at its start
     # Advantage standardisation over the learner's steps: minibatch (each minibatch's valid steps, as CleanRL,
@@ -65,26 +68,32 @@ class AlgoConfig:
     adam_eps: float = 1.0e-5
     max_grad_norm: float = 0.5  # gradient clipping by global norm
     shared_trunk: bool = True  # the critic reads the actor's LSTM features (one trunk pass); false: its own pass
-    # sync: on-policy PPO, collection waits for learning; async (IMPALA-style): collection runs ahead of
-    # learning on the previous weights and V-trace corrects the gap (league.train.ppo)
-    mode: str = "sync"
+    # async (IMPALA-style): collection runs ahead of learning on the previous weights and V-trace corrects
+    # the gap (league.train.ppo); sync: on-policy PPO with GAE, collection waits for learning. Async with two
+    # niced workers (CollectorConfig) learned as fast as sync on the paper's map on 2 cores, collecting about
+    # twice the frames (README, "Which mode learns fastest")
+    mode: str = "async"
     vtrace_rho_clip: float = 1.0  # V-trace's clip of the importance weight in the TD target (rho bar)
     vtrace_c_clip: float = 1.0  # ... and in the trace (c bar)
     # V-trace's lambda: each trace weight is lambda * min(c bar, pi/mu), so that on policy the value targets
-    # are the TD(lambda) returns GAE gives with gae_lambda = lambda; 1: IMPALA's, the lambda = 1 returns
-    vtrace_lambda: float = 1.0
+    # are the TD(lambda) returns GAE gives with gae_lambda = lambda; 1: IMPALA's, the lambda = 1 returns of
+    # 5-minute matches, which the critic fitted poorly on the paper's map (1% against bt_easy after 25
+    # minutes of selfplay, against 63.5% with 0.95)
+    vtrace_lambda: float = 0.95
 
 
 @dataclass
 class CollectorConfig:
     """How matches are played for training (``conf/collector/*.yaml``)."""
 
-    workers: int = 2  # collector worker processes (TorchRL, synchronous); 0 collects in the learner process
-    lanes: int = 16  # matches each worker plays side by side (one batched env)
+    # collector worker processes (TorchRL); 0 collects in the learner process (algo.mode=sync only). Two, with
+    # algo.mode=async: the learner runs on one core and they share both (worker_nice)
+    workers: int = 2
+    lanes: int = 32  # matches each worker plays side by side (one batched env); an async batch is one worker's
     steps_per_batch: int = 128  # steps of every lane per batch (TrainConfig.frames_per_batch)
     # added to the niceness of each worker process (process backend): with more workers than the cores
     # the learner leaves free, the learner then runs first and the workers take the time it waits
-    worker_nice: int = 0
+    worker_nice: int = 10
     total_frames: int = 200_000_000  # env steps (frames) of the whole run; a frame is one step of one match
     # process: worker processes on this machine; ray: TorchRL's RayCollector, one Ray actor per worker
     backend: str = "process"
@@ -324,7 +333,7 @@ def check(config: TrainConfig) -> None:
         _need(getattr(a, key) > 0, f"algo.{key}", getattr(a, key), "> 0")
     _need(0 < a.vtrace_lambda <= 1, "algo.vtrace_lambda", a.vtrace_lambda, "in (0, 1]")
     _need(a.mode == "sync" or c.workers >= 1, "collector.workers", c.workers,
-          ">= 1 with algo.mode=async (collection runs ahead in worker processes)")
+          ">= 1 with algo.mode=async (collection runs ahead in worker processes; 0 needs algo=ppo)")
     _need(c.workers >= 0, "collector.workers", c.workers, ">= 0 (0: collect in the learner process)")
     _need(c.lanes >= 1, "collector.lanes", c.lanes, ">= 1")
     _need(c.steps_per_batch >= 1, "collector.steps_per_batch", c.steps_per_batch, ">= 1")
