@@ -101,8 +101,8 @@ def test_a_finished_run_ends_with_its_directory_and_the_next_commands(trained_ru
                  f"python -m league.watch policy:{run_dir} --opponent bt_easy --out {run_dir}/match.mp4",
                  f"python -m league.export {run_dir} --out policy.onnx",
                  f"python -m league.run resume={run_dir} collector.total_frames=1536",
-                 f"python -m league.run +experiment=smoke model=small algo=ppo collector.workers=0 collector.total_frames=768 "
-                 f"init_from={run_dir}"):
+                 f"python -m league.run +experiment=smoke model=small algo=ppo collector.workers=0 "
+                 f"collector.total_frames=768 init_from={run_dir}"):
         assert line in closing, closing
     assert "league.report" not in closing  # not a league run: no league.db
 

@@ -53,7 +53,8 @@ def test_vtrace_matches_a_hand_computed_batch_with_clipped_weights_and_an_episod
 def collected():
     """A policy and a batch [4 lanes, 30 steps] it acted, mirror and random matches."""
     config = TrainConfig(env=make_config(map_size=(200.0, 160.0), max_steps=20), model=load_model_config("small"),
-                         algo=AlgoConfig(mode="sync"), collector=CollectorConfig(workers=0, lanes=4, steps_per_batch=30),
+                         algo=AlgoConfig(mode="sync"),
+                         collector=CollectorConfig(workers=0, lanes=4, steps_per_batch=30),
                          league=LeagueConfig(opponents=[OpponentEntry(kind="mirror"), OpponentEntry(kind="random")]))
     torch.manual_seed(0)
     policy = build_policy(config.model)
@@ -83,7 +84,8 @@ def test_vtrace_with_a_lambda_gives_the_td_lambda_returns_of_gae_on_policy(colle
     _, target, _ = vtrace_targets(data, policy, algo)
     _, gae_target, _ = gae_targets(data, policy, algo)
     torch.testing.assert_close(target, gae_target, rtol=1e-4, atol=1e-4)
-    _, plain_target, _ = vtrace_targets(data, policy, AlgoConfig(gamma=0.99, gae_lambda=0.9, vtrace_lambda=1.0, mode="async"))
+    plain = AlgoConfig(gamma=0.99, gae_lambda=0.9, vtrace_lambda=1.0, mode="async")
+    _, plain_target, _ = vtrace_targets(data, policy, plain)
     assert (plain_target - gae_target).abs().max() > 1e-2
 
 

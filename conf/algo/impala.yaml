@@ -2,7 +2,7 @@
 # documented there), the default: the collector's workers go on playing with the last weights
 # they received while the learner learns, and V-trace corrects the gap between the weights that
 # acted and the learner's (speed/policy_lag in tensorboard). On the paper's map on 2 cores it
-# learned as fast as synchronous PPO (conf/algo/ppo.yaml) on about twice the frames (README,
+# learned as fast as synchronous PPO (conf/algo/ppo.yaml) on 1.4-1.5 times its frames (README,
 # "Which mode learns fastest").
 gamma: 0.995             # discount per 0.1 s decision
 gae_lambda: 0.95         # GAE's lambda (algo=ppo); V-trace's is vtrace_lambda

@@ -70,8 +70,8 @@ class AlgoConfig:
     shared_trunk: bool = True  # the critic reads the actor's LSTM features (one trunk pass); false: its own pass
     # async (IMPALA-style): collection runs ahead of learning on the previous weights and V-trace corrects
     # the gap (league.train.ppo); sync: on-policy PPO with GAE, collection waits for learning. Async with two
-    # niced workers (CollectorConfig) learned as fast as sync on the paper's map on 2 cores, collecting about
-    # twice the frames (README, "Which mode learns fastest")
+    # niced workers (CollectorConfig) learned as fast as sync on the paper's map on 2 cores, collecting 1.4-1.5
+    # times the frames (README, "Which mode learns fastest")
     mode: str = "async"
     vtrace_rho_clip: float = 1.0  # V-trace's clip of the importance weight in the TD target (rho bar)
     vtrace_c_clip: float = 1.0  # ... and in the trace (c bar)
