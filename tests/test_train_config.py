@@ -217,3 +217,17 @@ def test_per_head_entropy_multipliers_merge_by_head_on_the_command_line():
     config = to_train_config(_compose("+algo.entropy_head_coeffs.lean=2.0"))
     assert config.algo.entropy_head_coeffs == {"fire": 3.0, "lean": 2.0}
     assert to_train_config(_compose("algo.entropy_head_coeffs.fire=1.0")).algo.entropy_head_coeffs == {"fire": 1.0}
+
+
+@pytest.mark.parametrize("overrides, setup", [
+    # the default: async PPO, two niced workers of 32 lanes, V-trace's lambda 0.95 (README, "Which mode learns fastest")
+    ((), ("async", 1, 0.95, 2, 32, 10)),
+    (("algo=ppo", "collector=sync"), ("sync", 2, 0.95, 2, 16, 0)),
+    # quickstart and nsrl_vs_rl keep the setups their goals were measured with
+    (("+experiment=quickstart",), ("async", 4, 1.0, 1, 32, 0)),
+    (("+experiment=nsrl_vs_rl",), ("sync", 4, 0.95, 2, 16, 0)),
+])
+def test_each_setup_trains_in_the_mode_it_was_measured_in(overrides, setup):
+    config = to_train_config(_compose(*overrides))
+    a, c = config.algo, config.collector
+    assert (a.mode, a.epochs, a.vtrace_lambda, c.workers, c.lanes, c.worker_nice) == setup
