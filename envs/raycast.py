@@ -14,6 +14,11 @@ skips the cell whole; otherwise it steps down a level. Hits are only ever
 taken on the 0.5 m grid, so a perception ray sees what the plain walk sees,
 in fewer steps over open ground. Each depth-image column is resolved in one
 walk: rows are filled bottom-up as the walk passes the heights they look at.
+While any open row of a column looks down, the lowest of them grazes the
+ground it is about to meet, so the pyramid would step down at nearly every
+cell: the column walks the base grid plainly (about a quarter less time than
+climbing the pyramid beyond the first 12 m, as it did before), and climbs the
+pyramid once every open row looks up, over the open sky.
 
 Roofs (``ceiling[0]`` the underside, ``ceiling[1]`` the top of the slab over a cell; +inf and -inf where
 there is none) are a second solid a ray may pass below or above: level 0 of the pyramid holds the columns
@@ -33,9 +38,6 @@ from numba import njit
 
 # Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 32 m.
 PYRAMID_LEVELS = 7
-# Near the eye the depth rows end one after the other on the ground: there the
-# depth walk takes the base grid plainly, and climbs the pyramid only beyond.
-DEPTH_NEAR_M = 12.0
 _FAR = 1.0e30
 ROOF_KIND = 1  # what the lidar reports for a roof's edge: a building
 # The ceiling a map without roofs hands the kernels: one cell, so that their walks skip the roof grid.
@@ -240,7 +242,7 @@ def _level(levels, level, cs0):
     return cs0 * (1 << level), levels[level, 0], levels[level, 1], levels[level, 2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the image's loop over columns: no call per column
 def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
                  opp_d, opp_top, out, col, roof_d):
     """Fill ``out[:, col]`` with distances (m) along one image column whose
@@ -271,8 +273,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
-    near = min(DEPTH_NEAR_M, depth_range)
-    while t < near:  # the plain walk of the base grid
+    while t < depth_range:  # the plain walk of the base grid, while an open row looks down
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             t = depth_range
             break
@@ -283,11 +284,23 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
         if opp_pending and opp_d <= t_next:
             opp_pending = False
             r = _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r)
-        r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
-        if r < 0 or (tan_rows[r] >= 0.0 and eye + t_next * tan_rows[r] > highest):
+            if r < 0:
+                t = depth_range
+                break
+        # the lowest open row is the lowest ray: a cell it passes above fills no row
+        tan = tan_rows[r]
+        if h >= eye + (max(t, 0.05) if tan >= 0.0 else t_next) * tan:
+            r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
+            if r < 0:
+                t = depth_range
+                break
+        looks_up = tan_rows[r] >= 0.0
+        if looks_up and eye + t_next * tan_rows[r] > highest:
             t = depth_range
             break
         t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
+        if looks_up:
+            break  # every open row climbs from here: on over the open sky in the pyramid
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             break
