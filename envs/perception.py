@@ -71,10 +71,10 @@ def _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, D, tan_rows, inv
         od = ray_disc(ex, ey, dx, dy, tcx, tcy, 0.3)
         depth_column(tops, levels, ceiling, cs, ex, ey, dx, dy, ez, tan_rows, inv_cos, prm[P_DEPTH_RANGE],
                      prm[P_MAX_TOP], od, opp_top, D, c, roof_d)
-    dr = prm[P_DEPTH_RANGE]
+    inv_range = 1.0 / prm[P_DEPTH_RANGE]  # a product per pixel, not a division
     for r in range(DEPTH_H):
         for c in range(DEPTH_W):
-            D[r, c] = min(D[r, c] / dr, 1.0)
+            D[r, c] = min(D[r, c] * inv_range, 1.0)
 
 
 

@@ -273,7 +273,22 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
+    dtx, dty = cs * adx, cs * ady
     while t < depth_range:  # the plain walk of the base grid, while an open row looks down
+        tan_low = tan_rows[r]
+        t_opp = opp_d if opp_pending else _FAR
+        if tan_low < 0.0:
+            # the common step, kept small: a cell the lowest open row passes above, without a roof, short of
+            # the opponent and of the range
+            while 0 <= ix < nx and 0 <= iy < ny:
+                t_next = min(t_x, t_y)
+                if (t_next >= depth_range or t_next >= t_opp or tops[iy * nx + ix] >= eye + t_next * tan_low
+                        or (roofs and ceiling[0, iy, ix] < math.inf)):
+                    break
+                if t_x < t_y:
+                    t, ix, t_x = t_x, ix + step_x, t_x + dtx
+                else:
+                    t, iy, t_y = t_y, iy + step_y, t_y + dty
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             t = depth_range
             break
@@ -355,7 +370,7 @@ def lidar_start_level(tops, levels, cs0, x, y, z):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the ring's loop: no call per ray
 def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d, start_level):
     """Walk a horizontal ray at height z from ``start_level`` (``lidar_start_level``). Returns (distance,
     kind, top height); kind is the obstacle kind (0 for bare ground), -1 for the opponent (when its body
