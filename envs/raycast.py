@@ -279,10 +279,12 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
         t_opp = opp_d if opp_pending else _FAR
         if tan_low < 0.0:
             # the common step, kept small: a cell the lowest open row passes above, without a roof, short of
-            # the opponent and of the range
+            # the opponent and of the range (the row's lowest point in the cell is at its far side, or at
+            # _fill_cell's nearest distance of 5 cm)
             while 0 <= ix < nx and 0 <= iy < ny:
                 t_next = min(t_x, t_y)
-                if (t_next >= depth_range or t_next >= t_opp or tops[iy * nx + ix] >= eye + t_next * tan_low
+                if (t_next >= depth_range or t_next >= t_opp
+                        or tops[iy * nx + ix] >= eye + max(t_next, 0.05) * tan_low
                         or (roofs and ceiling[0, iy, ix] < math.inf)):
                     break
                 if t_x < t_y:
@@ -304,7 +306,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
                 break
         # the lowest open row is the lowest ray: a cell it passes above fills no row
         tan = tan_rows[r]
-        if h >= eye + (max(t, 0.05) if tan >= 0.0 else t_next) * tan:
+        if h >= eye + (max(t, 0.05) if tan >= 0.0 else max(t_next, 0.05)) * tan:
             r = _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r)
             if r < 0:
                 t = depth_range
