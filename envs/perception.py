@@ -56,11 +56,13 @@ def _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, D, tan_rows, inv
     yaw, pitch = st[a, S_YAW], st[a, S_PITCH]
     ex, ey, ez = eye_position(st, a)
     vfov = prm[P_VFOV]
-    # one walk per column resolves all its rows
+    # one walk per column resolves all its rows; inv_cos[r] turns a horizontal distance along row r into the
+    # image's value, normalised: 1 / (cos(elevation) * depth range)
+    inv_range = 1.0 / prm[P_DEPTH_RANGE]
     for r in range(DEPTH_H):
         ang = pitch + 0.5 * vfov - (r + 0.5) * vfov / DEPTH_H
         tan_rows[r] = math.tan(ang)
-        inv_cos[r] = 1.0 / math.cos(ang)
+        inv_cos[r] = inv_range / math.cos(ang)
     opp_top = parts[PART_HEAD, 3] if st[b, S_ALIVE] > 0 else -1.0e6
     tcx, tcy = parts[PART_TORSO, 0], parts[PART_TORSO, 1]
     cyaw, syaw = math.cos(yaw), math.sin(yaw)
@@ -71,10 +73,6 @@ def _render_depth(st, prm, tops, levels, ceiling, cs, a, parts, D, tan_rows, inv
         od = ray_disc(ex, ey, dx, dy, tcx, tcy, 0.3)
         depth_column(tops, levels, ceiling, cs, ex, ey, dx, dy, ez, tan_rows, inv_cos, prm[P_DEPTH_RANGE],
                      prm[P_MAX_TOP], od, opp_top, D, c, roof_d)
-    inv_range = 1.0 / prm[P_DEPTH_RANGE]  # a product per pixel, not a division
-    for r in range(DEPTH_H):
-        for c in range(DEPTH_W):
-            D[r, c] = min(D[r, c] * inv_range, 1.0)
 
 
 

@@ -190,7 +190,7 @@ def _fill_opponent(eye, tan_rows, inv_cos_rows, opp_d, opp_top, out, col, r):
     """Fill the open rows that meet the opponent's body; returns the lowest row still open."""
     d = max(opp_d, 0.05)
     while r >= 0 and eye + d * tan_rows[r] <= opp_top:
-        out[r, col] = d * inv_cos_rows[r]
+        out[r, col] = min(d * inv_cos_rows[r], 1.0)
         r -= 1
     return r
 
@@ -201,10 +201,10 @@ def _fill_cell(eye, tan_rows, inv_cos_rows, h, t, t_next, out, col, r):
     from above; returns the lowest row still open."""
     d = max(t, 0.05)
     while r >= 0 and eye + d * tan_rows[r] <= h:
-        out[r, col] = d * inv_cos_rows[r]
+        out[r, col] = min(d * inv_cos_rows[r], 1.0)
         r -= 1
     while r >= 0 and eye + t_next * tan_rows[r] <= h:
-        out[r, col] = ((h - eye) / tan_rows[r]) * inv_cos_rows[r]
+        out[r, col] = min(((h - eye) / tan_rows[r]) * inv_cos_rows[r], 1.0)
         r -= 1
     return r
 
@@ -245,9 +245,11 @@ def _level(levels, level, cs0):
 @njit(cache=True, inline="always")  # inlined into the image's loop over columns: no call per column
 def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
                  opp_d, opp_top, out, col, roof_d):
-    """Fill ``out[:, col]`` with distances (m) along one image column whose
-    horizontal direction is (dx, dy); rows that see nothing within
-    ``depth_range`` (horizontally) read ``depth_range``.
+    """Fill ``out[:, col]`` with the distances along one image column whose
+    horizontal direction is (dx, dy), as fractions of ``depth_range``, at most 1:
+    ``inv_cos_rows[r]`` is row r's ``1 / (cos(elevation) * depth_range)``, the
+    factor from a horizontal distance to the image's value. Rows that see
+    nothing within ``depth_range`` (horizontally) read 1.
 
     Row r looks at elevation tangent ``tan_rows[r]`` (row 0 at the top). The
     opponent, if this column's ray crosses its body at horizontal distance
@@ -317,7 +319,18 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             break
         t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
         if looks_up:
-            break  # every open row climbs from here: on over the open sky in the pyramid
+            # every open row climbs from here: on over the open sky in the pyramid, from the coarsest cell
+            # round the ray's point that lies wholly below the lowest open row there
+            if 0 <= ix < nx and 0 <= iy < ny:
+                low = eye + t * tan_rows[r]
+                for up in range(top_level, 0, -1):
+                    cs_up, base_up, ny_up, nx_up = _level(levels, up, cs0)
+                    if tops[base_up + (iy >> up) * nx_up + (ix >> up)] < low:
+                        level, ix, iy = up, ix >> up, iy >> up
+                        cs, base, ny, nx = cs_up, base_up, ny_up, nx_up
+                        t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
+                        break
+            break
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             break
@@ -351,7 +364,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             cs, base, ny, nx = _level(levels, level, cs0)
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     while r >= 0:
-        out[r, col] = depth_range
+        out[r, col] = 1.0
         r -= 1
     if roofs:
         for row in range(tan_rows.shape[0]):
