@@ -12,7 +12,7 @@ from numba import njit
 from envs import spaces as sp
 from envs.body import _blocked_at, _clip, _wrap, body_parts, eye_position, ground_at, part_in_sight
 from envs.layout import *  # noqa: F403 (the state layout is every kernel's vocabulary)
-from envs.raycast import depth_column, lidar_ray, lidar_start_level, line_of_sight, ray_disc
+from envs.raycast import coarsest_clear_level, depth_column, lidar_ray, line_of_sight, ray_disc
 
 
 @njit(cache=True)
@@ -86,7 +86,7 @@ def _cast_lidar(st, prm, tops, levels, ceiling, kind, ground, cs, a, parts, L, l
     lz = z + STEP_LIFT_LIDAR
     lr = prm[P_LIDAR_RANGE]
     cyaw, syaw = math.cos(yaw), math.sin(yaw)
-    start = lidar_start_level(tops, levels, cs, x, y, lz)
+    start = coarsest_clear_level(tops, levels, cs, x, y, lz)
     for i in range(sp.LIDAR_RAYS):
         dx = LIDAR_DIRS[i, 0] * cyaw - LIDAR_DIRS[i, 1] * syaw
         dy = LIDAR_DIRS[i, 0] * syaw + LIDAR_DIRS[i, 1] * cyaw

@@ -242,6 +242,19 @@ def _level(levels, level, cs0):
     return cs0 * (1 << level), levels[level, 0], levels[level, 1], levels[level, 2]
 
 
+@njit(cache=True)
+def coarsest_clear_level(tops, levels, cs0, x, y, z):
+    """The coarsest level whose cell holding (x, y) lies wholly below height z (0 when none does; the top
+    level off the map): where a walk from (x, y) that stays at height z or climbs may start. A walk from the
+    top level would step down through the same cells first (the lidar's every ray, the sky's every column)."""
+    for level in range(PYRAMID_LEVELS - 1, 0, -1):
+        cs, base, ny, nx = _level(levels, level, cs0)
+        ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny or tops[base + iy * nx + ix] <= z:
+            return level
+    return 0
+
+
 @njit(cache=True, inline="always")  # inlined into the image's loop over columns: no call per column
 def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_cos_rows, depth_range, max_top,
                  opp_d, opp_top, out, col, roof_d):
@@ -321,15 +334,11 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
         if looks_up:
             # every open row climbs from here: on over the open sky in the pyramid, from the coarsest cell
             # round the ray's point that lies wholly below the lowest open row there
-            if 0 <= ix < nx and 0 <= iy < ny:
-                low = eye + t * tan_rows[r]
-                for up in range(top_level, 0, -1):
-                    cs_up, base_up, ny_up, nx_up = _level(levels, up, cs0)
-                    if tops[base_up + (iy >> up) * nx_up + (ix >> up)] < low:
-                        level, ix, iy = up, ix >> up, iy >> up
-                        cs, base, ny, nx = cs_up, base_up, ny_up, nx_up
-                        t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
-                        break
+            px, py = x + dx * (t + _NUDGE), y + dy * (t + _NUDGE)
+            level = coarsest_clear_level(tops, levels, cs0, px, py, eye + t * tan_rows[r])
+            cs, base, ny, nx = _level(levels, level, cs0)
+            ix, iy = int(math.floor(px / cs)), int(math.floor(py / cs))
+            t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
             break
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
@@ -372,22 +381,9 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
                 out[row, col] = min(out[row, col], roof_d[row] * inv_cos_rows[row])
 
 
-@njit(cache=True)
-def lidar_start_level(tops, levels, cs0, x, y, z):
-    """The coarsest level whose cell holding (x, y) lies wholly below height z (0 when none does): where
-    every horizontal ray at z from (x, y) may start its walk. A ray from the top level would step down
-    through the same cells first, as every one of the ring's rays would."""
-    for level in range(PYRAMID_LEVELS - 1, 0, -1):
-        cs, base, ny, nx = _level(levels, level, cs0)
-        ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
-        if ix < 0 or iy < 0 or ix >= nx or iy >= ny or tops[base + iy * nx + ix] <= z:
-            return level
-    return 0
-
-
 @njit(cache=True, inline="always")  # inlined into the ring's loop: no call per ray
 def lidar_ray(tops, levels, ceiling, kind, cs0, x, y, dx, dy, z, lidar_range, opp_d, start_level):
-    """Walk a horizontal ray at height z from ``start_level`` (``lidar_start_level``). Returns (distance,
+    """Walk a horizontal ray at height z from ``start_level`` (``coarsest_clear_level``). Returns (distance,
     kind, top height); kind is the obstacle kind (0 for bare ground), -1 for the opponent (when its body
     is crossed at ``opp_d`` before anything else) and -2 for nothing within range."""
     top_level = PYRAMID_LEVELS - 1
