@@ -17,8 +17,10 @@ walk: rows are filled bottom-up as the walk passes the heights they look at.
 While any open row of a column looks down, the lowest of them grazes the
 ground it is about to meet, so the pyramid would step down at nearly every
 cell: the column walks the base grid plainly (about a quarter less time than
-climbing the pyramid beyond the first 12 m, as it did before), and climbs the
-pyramid once every open row looks up, over the open sky.
+climbing the pyramid beyond the first 12 m, as it did before). Once every open
+row looks up, over the open sky, it crosses cells of 4 m (``SKY_LEVEL``) while
+the lowest open row passes above them, and goes on in the pyramid from the
+first it does not.
 
 Roofs (``ceiling[0]`` the underside, ``ceiling[1]`` the top of the slab over a cell; +inf and -inf where
 there is none) are a second solid a ray may pass below or above: level 0 of the pyramid holds the columns
@@ -38,6 +40,9 @@ from numba import njit
 
 # Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 32 m.
 PYRAMID_LEVELS = 7
+# The level a depth column's walk over the open sky crosses plainly (cells of 4 m): coarser cells more
+# often hold something taller than the row, finer ones take more steps (levels 2-5 measured, 3 fastest).
+SKY_LEVEL = 3
 _FAR = 1.0e30
 ROOF_KIND = 1  # what the lidar reports for a roof's edge: a building
 # The ceiling a map without roofs hands the kernels: one cell, so that their walks skip the roof grid.
@@ -246,7 +251,7 @@ def _level(levels, level, cs0):
 def coarsest_clear_level(tops, levels, cs0, x, y, z):
     """The coarsest level whose cell holding (x, y) lies wholly below height z (0 when none does; the top
     level off the map): where a walk from (x, y) that stays at height z or climbs may start. A walk from the
-    top level would step down through the same cells first (the lidar's every ray, the sky's every column)."""
+    top level would step down through the same cells first (the lidar's every ray)."""
     for level in range(PYRAMID_LEVELS - 1, 0, -1):
         cs, base, ny, nx = _level(levels, level, cs0)
         ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
@@ -332,13 +337,28 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             break
         t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
         if looks_up:
-            # every open row climbs from here: on over the open sky in the pyramid, from the coarsest cell
-            # round the ray's point that lies wholly below the lowest open row there
+            # every open row climbs from here, over the open sky: through the cells of one coarse level while
+            # the lowest open row passes above them (it is lowest where it enters one), and on in the pyramid
+            # from the first it does not, or from the opponent
             px, py = x + dx * (t + _NUDGE), y + dy * (t + _NUDGE)
-            level = coarsest_clear_level(tops, levels, cs0, px, py, eye + t * tan_rows[r])
+            level = SKY_LEVEL
             cs, base, ny, nx = _level(levels, level, cs0)
             ix, iy = int(math.floor(px / cs)), int(math.floor(py / cs))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
+            dtx, dty = cs * adx, cs * ady
+            tan_low = tan_rows[r]
+            t_opp = opp_d if opp_pending else _FAR
+            while 0 <= ix < nx and 0 <= iy < ny:
+                t_next = min(t_x, t_y)
+                if tops[base + iy * nx + ix] >= eye + t * tan_low or t_next >= t_opp:
+                    break
+                if t_next >= depth_range or eye + t_next * tan_low > highest:
+                    t = depth_range
+                    break
+                if t_x < t_y:
+                    t, ix, t_x = t_x, ix + step_x, t_x + dtx
+                else:
+                    t, iy, t_y = t_y, iy + step_y, t_y + dty
             break
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
