@@ -38,11 +38,12 @@ import math
 import numpy as np
 from numba import njit
 
-# Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 32 m.
-PYRAMID_LEVELS = 7
-# The level a depth column's walk over the open sky crosses plainly (cells of 4 m): coarser cells more
-# often hold something taller than the row, finer ones take more steps (levels 2-5 measured, 3 fastest).
-SKY_LEVEL = 3
+# Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 4 m. Coarser cells more often hold
+# something taller than the ray, so a walk that climbs to them steps down again: with levels up to 32 m, the
+# lidar took 10% longer, and a depth column's walk over the sky crossing cells of 2-32 m was fastest on 4 m.
+PYRAMID_LEVELS = 4
+# The level a depth column's walk over the open sky crosses plainly.
+SKY_LEVEL = PYRAMID_LEVELS - 1
 _FAR = 1.0e30
 ROOF_KIND = 1  # what the lidar reports for a roof's edge: a building
 # The ceiling a map without roofs hands the kernels: one cell, so that their walks skip the roof grid.
