@@ -40,7 +40,7 @@ from numba import njit
 
 # Level k of the pyramid has cells of 2**k base cells: 0.5 m up to 4 m. Coarser cells more often hold
 # something taller than the ray, so a walk that climbs to them steps down again: with levels up to 32 m, the
-# lidar took 10% longer, and a depth column's walk over the sky crossing cells of 2-32 m was fastest on 4 m.
+# lidar took up to 10% longer, and a depth column's walk over the sky crossing cells of 2-16 m was fastest on 4 m.
 PYRAMID_LEVELS = 4
 # The level a depth column's walk over the open sky crosses plainly.
 SKY_LEVEL = PYRAMID_LEVELS - 1
