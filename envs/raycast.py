@@ -294,7 +294,6 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
     ix, iy = int(math.floor(x / cs)), int(math.floor(y / cs))
     t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
     t = 0.0
-    dtx, dty = cs * adx, cs * ady
     while t < depth_range:  # the plain walk of the base grid, while an open row looks down
         tan_low = tan_rows[r]
         t_opp = opp_d if opp_pending else _FAR
@@ -308,10 +307,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
                         or tops[iy * nx + ix] >= eye + max(t_next, 0.05) * tan_low
                         or (roofs and ceiling[0, iy, ix] < math.inf)):
                     break
-                if t_x < t_y:
-                    t, ix, t_x = t_x, ix + step_x, t_x + dtx
-                else:
-                    t, iy, t_y = t_y, iy + step_y, t_y + dty
+                t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
             t = depth_range
             break
@@ -346,7 +342,6 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
             cs, base, ny, nx = _level(levels, level, cs0)
             ix, iy = int(math.floor(px / cs)), int(math.floor(py / cs))
             t_x, t_y = _exits(ix, iy, cs, x, y, inv_dx, inv_dy)
-            dtx, dty = cs * adx, cs * ady
             tan_low = tan_rows[r]
             t_opp = opp_d if opp_pending else _FAR
             while 0 <= ix < nx and 0 <= iy < ny:
@@ -356,10 +351,7 @@ def depth_column(tops, levels, ceiling, cs0, x, y, dx, dy, eye, tan_rows, inv_co
                 if t_next >= depth_range or eye + t_next * tan_low > highest:
                     t = depth_range
                     break
-                if t_x < t_y:
-                    t, ix, t_x = t_x, ix + step_x, t_x + dtx
-                else:
-                    t, iy, t_y = t_y, iy + step_y, t_y + dty
+                t, ix, iy, t_x, t_y, _ = _next_cell(ix, iy, t_x, t_y, cs, adx, ady, step_x, step_y, last_x, last_y)
             break
     while t < depth_range:  # the pyramid walk
         if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
