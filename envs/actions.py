@@ -1,4 +1,5 @@
-"""Random legal actions: a baseline player and the benchmarks' action source."""
+"""Actions as arrays: the range check of the env's fast path, and random legal actions (a baseline player and
+the benchmarks' action source)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,17 @@ import numpy as np
 from numba import njit
 
 from envs import spaces as sp
+
+
+@njit(cache=True)
+def in_range(actions, sizes):
+    """Whether every value of an integer ``(agents, NUM_HEADS)`` array lies in ``[0, sizes[head])``: a
+    tenth of what numpy's compare-and-all costs on arrays this small (the env checks every step's)."""
+    for a in range(actions.shape[0]):
+        for h in range(actions.shape[1]):
+            if actions[a, h] < 0 or actions[a, h] >= sizes[h]:
+                return False
+    return True
 
 
 @njit(cache=True)

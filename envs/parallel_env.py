@@ -11,6 +11,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from envs import spaces as sp
+from envs.actions import in_range
 from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
 from envs.settled import generate_settled_map
 from envs.config import ArenaConfig, make_config
@@ -100,6 +101,7 @@ class ArenaParallelEnv(ParallelEnv):
         self._sizes = np.array(sp.HEAD_SIZES, dtype=np.int64)
         self._staged = np.zeros_like(self._actions)
         self._last_agents: list[str] = []  # the agents of the last reset or step (observations(), infos())
+        self._live = frozenset(self.possible_agents)  # who acts in a step: an episode runs with both or ends
 
     def observation_space(self, agent: str):
         return self.observation_spaces[agent]
@@ -179,13 +181,11 @@ class ArenaParallelEnv(ParallelEnv):
         core = self.core
         names = self.agents
         self._advance(self._actions)
-        rewards = core.rewards
-        done, trunc = core.terminated, core.truncated
         return (
             self._observations(names),
-            {a: float(rewards[i]) for i, a in enumerate(names)},
-            {a: done for a in names},
-            {a: trunc for a in names},
+            dict(zip(names, core.rewards.tolist())),
+            dict.fromkeys(names, core.terminated),
+            dict.fromkeys(names, core.truncated),
             self._infos(core.winner(), names),
         )
 
@@ -197,7 +197,7 @@ class ArenaParallelEnv(ParallelEnv):
             raise RuntimeError("step_array() called on a finished episode; call reset() first")
         # the fast path takes the caller's array as it is: int64, C order (the kernels' one compiled layout)
         if not (isinstance(actions, np.ndarray) and actions.dtype == np.int64 and actions.shape == self._actions.shape
-                and actions.flags.c_contiguous and (actions.view(np.uint64) < self._sizes).all()):
+                and actions.flags.c_contiguous and in_range(actions, self._sizes)):
             try:
                 by_agent = {agent: actions[i] for i, agent in enumerate(self.possible_agents)}
             except (TypeError, IndexError, KeyError):
@@ -227,7 +227,7 @@ class ArenaParallelEnv(ParallelEnv):
         """Copy the actions into the buffer, or raise ValueError and change nothing."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
-        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+        if actions.keys() != self._live:
             unknown = sorted(map(str, set(actions) - set(self.agents)))
             if unknown:
                 raise ValueError(f"actions for unknown agent(s) {unknown}; live agents: {self.agents}")
@@ -242,8 +242,7 @@ class ArenaParallelEnv(ParallelEnv):
             else:
                 fast = False
                 staged[i] = self._parse(agent, action)
-        # fast path, both agents in one check: as unsigned, a negative value is out of range too
-        if fast and not (staged.view(np.uint64) < self._sizes).all():
+        if fast and not in_range(staged, self._sizes):  # fast path: both agents in one check
             for i, agent in enumerate(self.possible_agents):
                 self._parse(agent, actions[agent])  # raises, naming the agent and the head
         self._actions[:] = staged
@@ -289,9 +288,11 @@ class ArenaParallelEnv(ParallelEnv):
         c = self.core
         counts = c.n_shots.tolist()
         shots = np.zeros(c.shots.shape, np.float32)
+        hits = np.zeros((NUM_AGENTS, len(PART_NAMES)), np.int64)
         for i, n in enumerate(counts):
             if n:  # most steps: no round fired
                 shots[i, :n] = c.shots[i, :n]
+                hits[i] = _hits_by_part(shots[i, :n])
         terms = c.reward_terms.astype(np.float32)
         positions = c.state[:, :3].astype(np.float32)
         health, ammo = c.state[:, S_HEALTH].tolist(), c.state[:, S_MAG].tolist()
@@ -304,7 +305,7 @@ class ArenaParallelEnv(ParallelEnv):
             "region": region,
             "shots": shots[i],
             "num_shots": counts[i],
-            "hits": _hits_by_part(shots[i, :counts[i]]),
+            "hits": hits[i],
             "kill": winner == i,
             "winner": won,
         } for i, agent in enumerate(agents)}
@@ -324,9 +325,7 @@ class ArenaParallelEnv(ParallelEnv):
 
 
 def _hits_by_part(shots: np.ndarray) -> np.ndarray:
-    """Rounds that hit each body part (PART_NAMES order) this step."""
-    if not len(shots):  # most steps: no round fired
-        return np.zeros(len(PART_NAMES), np.int64)
+    """Rounds that hit each body part (PART_NAMES order) among one agent's rounds of a step."""
     parts = shots[:, SHOT_PART]
     return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
