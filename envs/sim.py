@@ -99,6 +99,42 @@ def mark_visited_kernel(st, visits, x0, y0, w, h, rooms, room_visits):
                 room_visits[a, r] += 1
 
 
+_H_PATH_TYPE, _PATH_ATOMIC, _PATH_KEEP = sp.H_PATH_TYPE, sp.PATH_ATOMIC, sp.PATH_NAVMESH_KEEP
+
+
+@njit(cache=True)
+def navmesh_bookkeeping_kernel(st, world, actions, slice_steps, time_limit):
+    """The per-step part of the navmesh rule, on the state: a running path ends when the opponent is in
+    sight, after ``time_limit`` seconds or NAV_STALL_STEPS decisions without progress; on a slice step (every
+    ``slice_steps`` decisions) a keep request resumes the kept path. Returns the agents (bit a set) whose
+    request on this slice needs a new path, which the caller finds (``ArenaCore._navmesh_decisions``)."""
+    t = world[W_TIME]
+    on_slice = int(world[W_STEP]) % slice_steps == 0
+    search = 0
+    for a in range(NUM_AGENTS):
+        if st[a, S_NSRL] == 0:
+            # the rules do not apply to this agent: its path_type values are masked, and a masked value sent
+            # anyway must not start a path (as the shooting rule checks S_NSRL too)
+            st[a, S_NAV_RUNNING] = 0.0
+            continue
+        if st[a, S_NAV_RUNNING] > 0:
+            moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
+            st[a, S_NAV_STALL] = 0.0 if moved else st[a, S_NAV_STALL] + 1
+            if (st[a, S_VISIBLE] > 0 or t - st[a, S_NAV_T0] >= time_limit
+                    or st[a, S_NAV_STALL] >= NAV_STALL_STEPS):
+                st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, the path took too long, or it is stuck
+            continue
+        request = actions[a, _H_PATH_TYPE]
+        if not on_slice or request == _PATH_ATOMIC:
+            continue
+        if request == _PATH_KEEP:
+            if st[a, S_NAV_I] < st[a, S_NAV_N]:
+                st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
+            continue
+        search |= 1 << a
+    return search
+
+
 # A map's derived read-only grids (the rays' max-mipmap pyramid, the 2 m pooled grids), built once per
 # map: arenas of one map side by side (a match runner's lanes) share them instead of each taking ~0.2 s.
 _MAP_GRIDS: "weakref.WeakKeyDictionary[ArenaMap, tuple]" = weakref.WeakKeyDictionary()
@@ -392,40 +428,21 @@ class ArenaCore:
                       self.jitter, self.reward_terms, self.config.rewards.navigation_own_motion)
 
     def _navmesh_decisions(self, actions: np.ndarray) -> None:
-        """Start, resume or stop navmesh paths (the time-sliced part of the rule)."""
+        """Start, resume or stop navmesh paths (the time-sliced part of the rule): the bookkeeping in a
+        kernel, the search for a new path (rare: a slice step, an idle agent) here."""
         st, ns = self.state, self.config.nsrl
-        on_slice = self.step_count % ns.navmesh_slice_steps == 0
-        if not on_slice and not st[:, S_NAV_RUNNING].any():
-            return  # the common case: nothing runs and no request counts now
-        t = self.world[W_TIME]
+        search = navmesh_bookkeeping_kernel(st, self.world, actions, ns.navmesh_slice_steps, ns.navmesh_time_limit_s)
         for a in range(NUM_AGENTS):
-            if st[a, S_NSRL] == 0:
-                # the rules do not apply to this agent: its path_type values are masked, and a masked value
-                # sent anyway must not start a path (as the shooting rule checks S_NSRL too)
-                st[a, S_NAV_RUNNING] = 0.0
+            if not search >> a & 1:
                 continue
-            if st[a, S_NAV_RUNNING] > 0:
-                moved = math.hypot(st[a, S_DISP_F], st[a, S_DISP_L]) > 0.05
-                st[a, S_NAV_STALL] = 0.0 if moved else st[a, S_NAV_STALL] + 1
-                if (st[a, S_VISIBLE] > 0 or t - st[a, S_NAV_T0] >= ns.navmesh_time_limit_s
-                        or st[a, S_NAV_STALL] >= NAV_STALL_STEPS):
-                    st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, the path took too long, or it is stuck
-                continue
-            request = actions[a, sp.H_PATH_TYPE]
-            if not on_slice or request == sp.PATH_ATOMIC:
-                continue
-            if request == sp.PATH_NAVMESH_KEEP:
-                if st[a, S_NAV_I] < st[a, S_NAV_N]:
-                    st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
-                continue
-            goal = self._navmesh_goal(a, request)
+            goal = self._navmesh_goal(a, actions[a, sp.H_PATH_TYPE])
             path = None if goal is None else self.navmesh.find_path(st[a, [S_X, S_Y]], goal)
             if path is None:
                 continue  # nothing to go to: this step moves atomically
             n = min(len(path), MAX_PATH_CORNERS)
             self.nav_path[a, :n] = path[:n]
             st[a, S_NAV_N], st[a, S_NAV_I] = n, 1
-            st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
+            st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, self.world[W_TIME], 0.0
 
     def _intel_ping(self) -> None:
         """Every ``intel_ping_s`` seconds each side learns where the other stands, as if it had heard it
