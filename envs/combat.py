@@ -185,3 +185,18 @@ def _shoot(st, world, a, b, prm, top, ceiling, cs, rand, ri, parts_b, shots, n_s
     if st[a, S_VISIBLE] == 0:  # a fires without seeing b
         st[a, S_BLIND_SHOTS_STEP] += 1
     return ri + RAND_PER_SHOT
+
+
+@njit(cache=True)
+def shots_and_hits(shots, n_shots, shots_out, hits_out):
+    """The step's rounds for a report: each agent's ``n_shots`` rows of ``shots`` into ``shots_out`` (rows past
+    them left as they are, zero in a fresh array), and the rounds that hit each body part counted into
+    ``hits_out`` (agents, parts). In numpy this took a microsecond per agent that fired, and random play
+    fires on most steps."""
+    for a in range(shots.shape[0]):
+        for k in range(n_shots[a]):
+            for f in range(shots.shape[2]):
+                shots_out[a, k, f] = shots[a, k, f]
+            part = int(shots[a, k, SHOT_PART])
+            if part >= 0:
+                hits_out[a, part] += 1

@@ -15,7 +15,7 @@ from envs.actions import in_range
 from envs.arena_map import DEFAULT_CELL_SIZE, ArenaMap, generate_map, load_map
 from envs.settled import generate_settled_map
 from envs.config import ArenaConfig, make_config
-from envs.layout import SHOT_PART
+from envs.combat import shots_and_hits
 from envs.sim import NUM_AGENTS, PART_NAMES, S_HEALTH, S_MAG, ArenaCore
 
 AGENTS = ("player_0", "player_1")
@@ -289,10 +289,7 @@ class ArenaParallelEnv(ParallelEnv):
         counts = c.n_shots.tolist()
         shots = np.zeros(c.shots.shape, np.float32)
         hits = np.zeros((NUM_AGENTS, len(PART_NAMES)), np.int64)
-        for i, n in enumerate(counts):
-            if n:  # most steps: no round fired
-                shots[i, :n] = c.shots[i, :n]
-                hits[i] = _hits_by_part(shots[i, :n])
+        shots_and_hits(c.shots, c.n_shots, shots, hits)
         terms = c.reward_terms.astype(np.float32)
         positions = c.state[:, :3].astype(np.float32)
         health, ammo = c.state[:, S_HEALTH].tolist(), c.state[:, S_MAG].tolist()
@@ -322,12 +319,6 @@ class ArenaParallelEnv(ParallelEnv):
     @property
     def unwrapped(self):
         return self
-
-
-def _hits_by_part(shots: np.ndarray) -> np.ndarray:
-    """Rounds that hit each body part (PART_NAMES order) among one agent's rounds of a step."""
-    parts = shots[:, SHOT_PART]
-    return np.bincount(parts[parts >= 0].astype(np.int64), minlength=len(PART_NAMES))
 
 
 def _is_number(value: Any) -> bool:
