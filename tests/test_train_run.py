@@ -72,7 +72,9 @@ def test_the_smoke_experiment_runs_to_the_end_with_tensorboard_its_config_and_hp
 def test_a_killed_run_resumes_past_a_corrupt_checkpoint_with_no_step_lost_or_repeated(tmp_path):
     run_dir = tmp_path / "run"
     checkpoints = run_dir / "checkpoints"
-    first = subprocess.Popen(_command("+experiment=smoke", "model=small", "logger.checkpoint_seconds=1",
+    # a checkpoint after nearly every update, so two exist well before the last of the ten however fast the
+    # machine runs (with one a second, a fast hour finished the run first)
+    first = subprocess.Popen(_command("+experiment=smoke", "model=small", "logger.checkpoint_seconds=0.05",
                                       f"hydra.run.dir={run_dir}"), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 180
