@@ -99,9 +99,6 @@ def mark_visited_kernel(st, visits, x0, y0, w, h, rooms, room_visits):
                 room_visits[a, r] += 1
 
 
-_H_PATH_TYPE, _PATH_ATOMIC, _PATH_KEEP = sp.H_PATH_TYPE, sp.PATH_ATOMIC, sp.PATH_NAVMESH_KEEP
-
-
 @njit(cache=True)
 def navmesh_bookkeeping_kernel(st, world, actions, slice_steps, time_limit):
     """The per-step part of the navmesh rule, on the state: a running path ends when the opponent is in
@@ -124,10 +121,10 @@ def navmesh_bookkeeping_kernel(st, world, actions, slice_steps, time_limit):
                     or st[a, S_NAV_STALL] >= NAV_STALL_STEPS):
                 st[a, S_NAV_RUNNING] = 0.0  # the fight takes over, the path took too long, or it is stuck
             continue
-        request = actions[a, _H_PATH_TYPE]
-        if not on_slice or request == _PATH_ATOMIC:
+        request = actions[a, sp.H_PATH_TYPE]
+        if not on_slice or request == sp.PATH_ATOMIC:
             continue
-        if request == _PATH_KEEP:
+        if request == sp.PATH_NAVMESH_KEEP:
             if st[a, S_NAV_I] < st[a, S_NAV_N]:
                 st[a, S_NAV_RUNNING], st[a, S_NAV_T0], st[a, S_NAV_STALL] = 1.0, t, 0.0
             continue
